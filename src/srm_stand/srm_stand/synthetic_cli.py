@@ -5,6 +5,11 @@ Examples::
     srm generate --all --force            # regenerate the four shipped bags in bags/
     srm generate sprm01_313K_hf --out /tmp/bags
     srm generate my_scenario.yaml --out /tmp/bags
+    srm generate --campaign --out /tmp/campaign --temperatures 233:323:10 --repeats 2
+
+``--campaign`` writes a test campaign (:mod:`srm_stand.synthetic_campaign`): one firing per
+propellant, grain temperature, Kn variant and repeat, into ``--out`` (required: a campaign
+never goes into the shipped ``bags/``).
 
 An existing bag is never overwritten unless ``--force`` is given; then the new bag is
 written into a temporary directory next to the target and swapped in by renames, so an
@@ -72,10 +77,26 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help=f'output directory (default: {default_out_dir()})')
     parser.add_argument('--force', action='store_true', help='replace existing bags (atomically)')
     parser.add_argument('--list', action='store_true', help='list the shipped scenarios and exit')
+    camp = parser.add_argument_group('campaign (--campaign)')
+    camp.add_argument('--campaign', action='store_true',
+                      help='write a synthetic test campaign over a grain-temperature grid into --out')
+    camp.add_argument('--temperatures', default='233:323:10',
+                      help="grain temperatures, K: 'T1,T2,...' or 'START:STOP:STEP' (default 233:323:10)")
+    camp.add_argument('--propellants', default='dbp01,dbp02', help='propellants (default dbp01,dbp02)')
+    camp.add_argument('--motor', default='sprm01', help='motor (default sprm01)')
+    camp.add_argument('--repeats', type=int, default=1, help='firings per propellant and temperature')
+    camp.add_argument('--seed', type=int, default=14000, help='noise seed of the first firing (then +1)')
+    camp.add_argument('--sample-rate', type=float, default=None, help='Hz (default: 20000)')
+    camp.add_argument(
+        '--kn', default='', help="initial Kn variants, e.g. '300,335.14' (default: the motor's)",
+    )
+    camp.add_argument('-j', '--jobs', type=int, default=0, help='processes (default: all cores)')
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     if args.list:
         print('\n'.join(shipped_scenarios()))
         return 0
+    if args.campaign:
+        return _campaign(args)
     names = list(args.scenarios) + (shipped_scenarios() if args.all else [])
     if not names:
         parser.print_usage(sys.stderr)
@@ -93,6 +114,38 @@ def main(argv: Sequence[str] | None = None) -> int:
         size = sum(f.stat().st_size for f in path.rglob('*') if f.is_file())
         print(f'{path}  ({size / 1e6:.1f} MB)')
     return status
+
+
+def _campaign(args: argparse.Namespace) -> int:
+    """``srm generate --campaign``: every firing of the campaign; exit 1 if any failed."""
+    from srm_stand.synthetic_campaign import campaign_scenarios, parse_temperatures, write_campaign
+
+    if args.out is None:
+        print('srm generate: --campaign needs --out DIR (a campaign never goes into bags/)', file=sys.stderr)
+        return 2
+    if args.scenarios or args.all:
+        print('srm generate: --campaign takes no SCENARIO and no --all', file=sys.stderr)
+        return 2
+    try:
+        kn = [float(v) for v in args.kn.split(',') if v.strip()]
+    except ValueError:
+        print(f'srm generate: --kn {args.kn!r}: expected numbers separated by commas', file=sys.stderr)
+        return 2
+    try:
+        plans = campaign_scenarios(
+            temperatures=parse_temperatures(args.temperatures),
+            propellants=[p.strip() for p in args.propellants.split(',') if p.strip()],
+            repeats=args.repeats, seed=args.seed, motor=args.motor, sample_rate=args.sample_rate,
+            kn=kn, motor_dir=args.out / '.motors')
+        bags, errors = write_campaign(plans, args.out, force=args.force, jobs=args.jobs,
+                                      progress=sys.stderr.isatty())
+    except SrmStandError as exc:
+        print(f'srm generate: {exc}', file=sys.stderr)
+        return 1
+    for e in errors:
+        print(f'srm generate: {e}', file=sys.stderr)
+    print(f'{args.out}: {len(bags)} of {len(plans)} firings written (scenarios in {args.out / ".scenarios"})')
+    return 1 if errors else 0
 
 
 if __name__ == '__main__':
