@@ -1,46 +1,44 @@
 rosbag2_bagfile_information:
-  compression_format: ''
-  compression_mode: ''
-  custom_data: null
+  version: 9
+  storage_identifier: mcap
   duration:
     nanoseconds: 1826600000
-  files:
-  - duration:
-      nanoseconds: 1826600000
-    message_count: 367
-    path: sprm01_233K_violent.mcap
-    starting_time:
-      nanoseconds_since_epoch: 1715691600000000000
-  message_count: 367
-  relative_file_paths:
-  - sprm01_233K_violent.mcap
-  ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 1715691600000000000
-  storage_identifier: mcap
+  message_count: 367
   topics_with_message_count:
-  - message_count: 183
-    topic_metadata:
+  - topic_metadata:
       name: /stand/pressure/block
-      offered_qos_profiles: []
-      serialization_format: cdr
       type: srm_interfaces/msg/SampleBlock
-      type_description_hash: 
-        RIHS01_12877f0532babb36af65000681e6f673996c00a192d2959f864a8a728d3672b3
-  - message_count: 183
-    topic_metadata:
+      serialization_format: cdr
+      offered_qos_profiles: []
+      type_description_hash: RIHS01_12877f0532babb36af65000681e6f673996c00a192d2959f864a8a728d3672b3
+    message_count: 183
+  - topic_metadata:
       name: /stand/thrust/block
-      offered_qos_profiles: []
-      serialization_format: cdr
       type: srm_interfaces/msg/SampleBlock
-      type_description_hash: 
-        RIHS01_12877f0532babb36af65000681e6f673996c00a192d2959f864a8a728d3672b3
-  - message_count: 1
-    topic_metadata:
-      name: /stand/firing
-      offered_qos_profiles: []
       serialization_format: cdr
+      offered_qos_profiles: []
+      type_description_hash: RIHS01_12877f0532babb36af65000681e6f673996c00a192d2959f864a8a728d3672b3
+    message_count: 183
+  - topic_metadata:
+      name: /stand/firing
       type: srm_interfaces/msg/FiringInfo
-      type_description_hash: 
-        RIHS01_4a8aa9153bbc52fbb2ca8b8d0599ef15ea739a22aeacf2756f6caabc7ab2f414
-  version: 9
+      serialization_format: cdr
+      offered_qos_profiles: []
+      type_description_hash: RIHS01_4a8aa9153bbc52fbb2ca8b8d0599ef15ea739a22aeacf2756f6caabc7ab2f414
+    message_count: 1
+  compression_format: ''
+  compression_mode: ''
+  relative_file_paths:
+  - sprm01_233K_violent.mcap
+  files:
+  - path: sprm01_233K_violent.mcap
+    starting_time:
+      nanoseconds_since_epoch: 1715691600000000000
+    duration:
+      nanoseconds: 1826600000
+    message_count: 367
+  custom_data:
+    srm_stand.chunk_compression: none
+  ros_distro: jazzy

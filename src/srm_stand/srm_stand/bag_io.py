@@ -229,8 +229,13 @@ def _topic_for(channel: Channel) -> str:
 
 def write_canonical_bag(path: str | Path, channels: Sequence[Channel], *,
                         block_duration: float = 0.01, firing: FiringInfo | None = None,
-                        storage: str = 'mcap', compress: bool = False) -> Path:
+                        storage: str = 'mcap', compress: bool = False,
+                        chunk_size: int = 1 << 20, chunk_duration: float = 0.25) -> Path:
     """Write channels as a canonical rosbag2 bag; messages in log-time order.
+
+    MCAP bags are written with :class:`srm_stand.recorder.BagRecorder` (the recorder's
+    writer): chunk CRCs, a data-section CRC, and chunks bounded by size and by record
+    time, so that damage costs at most one chunk (``srm verify`` finds it).
 
     Parameters
     ----------
@@ -244,48 +249,71 @@ def write_canonical_bag(path: str | Path, channels: Sequence[Channel], *,
     firing : FiringInfo, optional
         Written once on ``/stand/firing`` at the time of the first sample.
     storage : {'mcap', 'sqlite3'}
-        rosbag2 storage plugin.
+        rosbag2 storage plugin (SQLite3 has no checksums: prefer MCAP).
     compress : bool
         zstd chunk compression (MCAP only).
+    chunk_size : int
+        MCAP chunk bound, uncompressed bytes (default 1 MiB).
+    chunk_duration : float
+        MCAP chunk bound, s of record time (default 0.25 s).
 
     Returns
     -------
     Path
         The bag directory.
     """
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
     path = Path(path)
     if path.exists():
         raise BagError(f'{path}: output bag already exists')
     if not channels:
         raise BagError(f'{path}: no channel to write')
     ts = typestore()
+    events: list[tuple[int, int, str, Block]] = []
+    for order, channel in enumerate(channels):
+        size = max(1, round(block_duration * channel.sample_rate))
+        events.extend((b.available_ns, order, _topic_for(channel), b)
+                      for b in split_blocks(channel, size))
+    events.sort(key=lambda e: (e[0], e[1]))
+    topics = sorted({_topic_for(c) for c in channels})
+    t_first = min(c.t0_ns for c in channels)
+    if storage != 'mcap':
+        _write_rosbags(path, topics, events, firing, t_first, storage=storage)
+        return path
+    from srm_stand.errors import RecorderError
+    from srm_stand.recorder import BagRecorder
+
+    try:
+        with BagRecorder(path, compression='zstd' if compress else 'none', chunk_size=chunk_size,
+                         chunk_duration=chunk_duration, file_name=f'{path.name}.mcap',
+                         metadata_interval=3600.0) as rec:
+            ids = {topic: rec.add_topic(topic, SAMPLE_BLOCK_TYPE) for topic in topics}
+            if firing is not None:
+                fid = rec.add_topic(FIRING_TOPIC, FIRING_INFO_TYPE)
+                rec.write(fid, t_first, ts.serialize_cdr(_firing_msg(firing, t_first), FIRING_INFO_TYPE))
+            for log_ns, _, topic, block in events:
+                rec.write(ids[topic], log_ns, ts.serialize_cdr(block_to_msg(block), SAMPLE_BLOCK_TYPE))
+    except RecorderError as exc:
+        raise BagError(str(exc)) from None
+    return path
+
+
+def _write_rosbags(path: Path, topics: Sequence[str], events: Sequence[tuple[int, int, str, Block]],
+                   firing: FiringInfo | None, t_first: int, *, storage: str) -> None:
+    """SQLite3 canonical bag through rosbags' writer."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    ts = typestore()
     plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
     writer = Writer(path, version=9, storage_plugin=plugin)
-    if compress and storage == 'mcap':
-        from rosbags.rosbag2 import CompressionFormat, CompressionMode
-
-        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-    events: list[tuple[int, int, str, Any]] = []
     with writer:
-        connections = {}
-        for topic in sorted({_topic_for(c) for c in channels}):
-            connections[topic] = writer.add_connection(topic, SAMPLE_BLOCK_TYPE, typestore=ts)
-        for order, channel in enumerate(channels):
-            size = max(1, round(block_duration * channel.sample_rate))
-            events.extend((b.available_ns, order, _topic_for(channel), b)
-                          for b in split_blocks(channel, size))
+        connections = {topic: writer.add_connection(topic, SAMPLE_BLOCK_TYPE, typestore=ts)
+                       for topic in topics}
         if firing is not None:
-            t_first = min(c.t0_ns for c in channels)
             conn = writer.add_connection(FIRING_TOPIC, FIRING_INFO_TYPE, typestore=ts)
-            info = _firing_msg(firing, t_first)
-            writer.write(conn, t_first, ts.serialize_cdr(info, FIRING_INFO_TYPE))
-        events.sort(key=lambda e: (e[0], e[1]))
+            writer.write(conn, t_first, ts.serialize_cdr(_firing_msg(firing, t_first), FIRING_INFO_TYPE))
         for log_ns, _, topic, block in events:
             writer.write(connections[topic], log_ns,
                          ts.serialize_cdr(block_to_msg(block), SAMPLE_BLOCK_TYPE))
-    return path
 
 
 def _firing_msg(firing: FiringInfo, stamp_ns: int) -> Any:

@@ -334,6 +334,10 @@ class BagRecorder:
         MCAP chunk compression.
     chunk_size : int
         Uncompressed chunk size, bytes, at which a chunk is closed and written.
+    chunk_duration : float
+        Record-time bound of a chunk, s: a message whose log time is this much after the
+        pending chunk's first message closes that chunk first (0: size only). Together
+        with ``chunk_size`` this bounds what one damaged chunk costs (default 0.25 s).
     split_size : int
         Start a new ``<name>_<k>.mcap`` when the current file reaches this many bytes
         (0: never). The file may exceed it by at most one chunk.
@@ -346,6 +350,13 @@ class BagRecorder:
     metadata_interval : float
         ``metadata.yaml`` is rewritten at most this often, s, while recording (and
         always on a split, a new topic and close).
+    file_name : str, optional
+        Name of the first (or only) MCAP file (default ``<dir name>_0.mcap``); split files
+        are ``<dir name>_<k>.mcap``.
+
+    Every chunk carries the CRC32 of its uncompressed records and the file the CRC32 of
+    its data section (``DataEnd``), so :mod:`srm_stand.integrity` can tell damaged bytes
+    from good ones.
 
     Raises
     ------
@@ -356,7 +367,8 @@ class BagRecorder:
     def __init__(self, path: str | Path, *, compression: str = 'none',
                  chunk_size: int = DEFAULT_CHUNK_SIZE, split_size: int = 0,
                  split_duration: float = 0.0, flush_interval: float = 0.5,
-                 metadata_interval: float = 1.0) -> None:
+                 metadata_interval: float = 1.0, chunk_duration: float = 0.25,
+                 file_name: str | None = None) -> None:
         self.path = Path(path)
         if compression not in ('none', 'zstd'):
             raise RecorderError(f"compression must be 'none' or 'zstd', got {compression!r}")
@@ -368,6 +380,8 @@ class BagRecorder:
             raise RecorderError(f'split_duration must be >= 0 s, got {split_duration}')
         if flush_interval <= 0:
             raise RecorderError(f'flush_interval must be > 0 s, got {flush_interval}')
+        if not chunk_duration >= 0:
+            raise RecorderError(f'chunk_duration must be >= 0 s, got {chunk_duration}')
         if self.path.exists():
             raise RecorderError(f'{self.path}: output bag already exists')
         try:
@@ -380,6 +394,9 @@ class BagRecorder:
         self.split_duration_ns = round(split_duration * 1e9)
         self.flush_interval = float(flush_interval)
         self.metadata_interval = float(metadata_interval)
+        self.chunk_duration_ns = round(chunk_duration * 1e9)
+        self._file_name = file_name
+        self._pending_first_log = 0          # log time of the pending chunk's first message
         self.topics: list[TopicStats] = []
         self.files: list[_FileStats] = []
         self._by_name: dict[str, int] = {}
@@ -440,6 +457,9 @@ class BagRecorder:
         fstats.message_count += 1
         self.topics[topic_id].message_count += 1
         self._dirty = True
+        if self._pending and self.chunk_duration_ns and \
+                log_time_ns - self._pending_first_log >= self.chunk_duration_ns:
+            self.flush()                    # bounded chunks: at most chunk_duration of record time
         sink = self._sink
         before = sink.tell()
         try:
@@ -453,6 +473,7 @@ class BagRecorder:
         else:
             if not self._pending:
                 self._pending_since = time.monotonic()
+                self._pending_first_log = log_time_ns
             self._pending += 1
             if time.monotonic() - self._pending_since > self.flush_interval:
                 self.flush()
@@ -506,13 +527,14 @@ class BagRecorder:
     def _open_file(self) -> None:
         from mcap.writer import CompressionType, Writer
 
-        name = f'{self.path.name}_{len(self.files)}.mcap'
+        name = (self._file_name if self._file_name and not self.files
+                else f'{self.path.name}_{len(self.files)}.mcap')
         try:
             self._sink = _Sink(self.path / name)
         except OSError as exc:
             raise RecorderError(f'{self.path / name}: cannot create file ({exc.strerror})') from None
         self._writer = Writer(
-            self._sink, chunk_size=self.chunk_size,
+            self._sink, chunk_size=self.chunk_size, enable_crcs=True, enable_data_crcs=True,
             compression=CompressionType.ZSTD if self.compression == 'zstd' else CompressionType.NONE)
         self._writer.start(profile='ros2', library='srm_stand.recorder (mcap python)')
         self._schema_ids: dict[str, int] = {}
