@@ -4,7 +4,8 @@ ROS integration tests run real nodes over DDS. Each pytest run gets a ROS domain
 own and stays on loopback, so concurrent runs (CI, a developer's shell) never hear each
 other. The domain is reserved with an exclusive lock file held for the whole run: two
 runs on one machine can never pick the same id. The values are set before any test
-imports rclpy and are inherited by the node processes the tests start.
+imports rclpy and are inherited by the node processes the tests start; the project's
+Fast DDS profile binds every DDS socket to 127.0.0.1 (srm_stand.network, local mode).
 """
 
 from __future__ import annotations
@@ -52,4 +53,10 @@ if 'SRM_TEST_DOMAIN_ID' not in os.environ:
     os.environ['SRM_TEST_DOMAIN_ID'] = str(_reserve_domain())
 os.environ['ROS_DOMAIN_ID'] = os.environ['SRM_TEST_DOMAIN_ID']
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+try:  # the project's local network mode: every DDS socket on 127.0.0.1 (docs/network.md)
+    from srm_stand.network import NetworkConfig, configure_environment
+
+    configure_environment(NetworkConfig(), os.environ)
+except ImportError:  # srm_stand not importable (environment not sourced): rmw's LOCALHOST range
+    pass
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')

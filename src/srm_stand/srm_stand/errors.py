@@ -10,8 +10,10 @@ __all__ = [
     'BridgeError',
     'DaqImportError',
     'DataFileError',
+    'NetworkError',
     'RecorderError',
     'ReplayError',
+    'SecurityError',
     'SrmStandError',
     'SyntheticError',
 ]
@@ -39,6 +41,14 @@ class DaqImportError(SrmStandError, ValueError):
 
 class RecorderError(SrmStandError):
     """A recording cannot be created, written, or recovered."""
+
+
+class NetworkError(SrmStandError, ValueError):
+    """A network mode, discovery server or interface setting is unusable (docs/network.md)."""
+
+
+class SecurityError(SrmStandError, ValueError):
+    """A DDS Security keystore, enclave, certificate or permissions file is unusable."""
 
 
 class ReplayError(SrmStandError, ValueError):

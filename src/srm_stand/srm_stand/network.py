@@ -1,0 +1,448 @@
+"""Where the nodes' DDS traffic may go: this host only (default) or the lab network.
+
+Two network modes, chosen by the launcher's ``--network`` or, for nodes started one by one,
+by the ``SRM_NETWORK`` environment variable (docs/network.md):
+
+``local`` (default)
+    Every participant loads ``config/fastdds_local.xml``: shared memory plus a UDPv4
+    transport allowed on 127.0.0.1 only, unicast discovery on loopback, no multicast. Every
+    socket a node opens is bound to 127.0.0.1. ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is set to
+    ``SYSTEM_DEFAULT`` so that rmw keeps that configuration (its ``LOCALHOST`` range adds a
+    UDP transport of its own that binds every interface).
+``lab``
+    Discovery through a Fast DDS discovery server (``SRM_DISCOVERY_SERVER=HOST:PORT``, which
+    becomes ``ROS_DISCOVERY_SERVER`` with ``ROS_SUPER_CLIENT=TRUE`` so that the recorder and
+    the Foxglove bridge see the whole graph), no multicast; UDP only on the interface that
+    reaches the server (or ``SRM_NETWORK_INTERFACE``), plus shared memory between the nodes
+    of one host. The profile is written to a cache file of its own.
+
+:func:`configure_environment` turns those settings into the variables Fast DDS and rmw read;
+every node calls it (through :func:`apply_to_process`) before ``rclpy.init``, and the
+launcher gives its result to the child processes. This module does not import rclpy.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import ipaddress
+import os
+import socket
+import sys
+import tempfile
+from collections.abc import Mapping, MutableMapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from srm_stand.errors import NetworkError
+
+__all__ = [
+    'DEFAULT_DISCOVERY_PORT',
+    'ENV_DISCOVERY_SERVER',
+    'ENV_INTERFACE',
+    'ENV_NETWORK',
+    'LOCAL_PROFILE_NAME',
+    'MODES',
+    'NetworkConfig',
+    'SocketEntry',
+    'apply_to_process',
+    'config_from_env',
+    'configure_environment',
+    'discovery_server_main',
+    'find_discovery_server',
+    'interface_towards',
+    'lab_profile_xml',
+    'local_profile_path',
+    'parse_discovery_server',
+    'process_sockets',
+]
+
+#: Network modes.
+MODES = ('local', 'lab')
+#: Environment variables read for nodes started one by one (the launcher sets them too).
+ENV_NETWORK = 'SRM_NETWORK'
+ENV_DISCOVERY_SERVER = 'SRM_DISCOVERY_SERVER'
+ENV_INTERFACE = 'SRM_NETWORK_INTERFACE'
+#: Fast DDS's default discovery server port (``fast-discovery-server -p``).
+DEFAULT_DISCOVERY_PORT = 11811
+LOCAL_PROFILE_NAME = 'fastdds_local.xml'
+_PROFILE_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'  # the name Fast DDS 2.14 reads (not FASTDDS_...)
+_LAB_PROFILE_PREFIX = 'fastdds_lab_'
+#: The replay's writer timing, kept in every profile we write (see fastdds_local.xml).
+_WRITER_PROFILE = """  <data_writer profile_name="srm_replay_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>5000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
+"""
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Network settings of one node or graph.
+
+    Attributes
+    ----------
+    mode : str
+        ``'local'`` or ``'lab'``.
+    discovery_server : tuple of (str, int) or None
+        Discovery server address (IPv4 literal, port); required in lab mode.
+    interface : str or None
+        IPv4 address of this host's interface on the lab network; None = the one that
+        routes to the discovery server.
+    """
+
+    mode: str = 'local'
+    discovery_server: tuple[str, int] | None = None
+    interface: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise NetworkError(f'network mode {self.mode!r}: expected one of {", ".join(MODES)}')
+        if self.mode == 'lab' and self.discovery_server is None:
+            raise NetworkError(f'network mode lab needs a discovery server (--discovery-server HOST:PORT '
+                               f'or {ENV_DISCOVERY_SERVER})')
+        if self.mode == 'local' and self.discovery_server is not None:
+            raise NetworkError('--discovery-server is only used with --network lab')
+
+
+def _ipv4(text: str, what: str) -> str:
+    try:
+        return str(ipaddress.IPv4Address(text))
+    except ValueError:
+        pass
+    try:
+        infos = socket.getaddrinfo(text, None, socket.AF_INET, socket.SOCK_DGRAM)
+    except (socket.gaierror, UnicodeError):
+        raise NetworkError(f'{what} {text!r}: not an IPv4 address or a known host name') from None
+    return str(infos[0][4][0])
+
+
+def parse_discovery_server(text: str) -> tuple[str, int]:
+    """``HOST[:PORT]`` -> (IPv4 address, port); host names are resolved once, here.
+
+    Raises
+    ------
+    NetworkError
+        Empty, malformed, a port outside 1..65535, or a host that does not resolve.
+    """
+    what = 'discovery server'
+    text = text.strip()
+    if not text or ';' in text:
+        raise NetworkError(f'{what} {text!r}: expected HOST:PORT (one server)')
+    host, sep, port_text = text.rpartition(':')
+    if not sep:
+        host, port_text = text, str(DEFAULT_DISCOVERY_PORT)
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise NetworkError(f'{what} {text!r}: port {port_text!r} is not a number') from None
+    if not 1 <= port <= 65535:
+        raise NetworkError(f'{what} {text!r}: port {port} outside 1..65535')
+    if not host:
+        raise NetworkError(f'{what} {text!r}: no host')
+    return _ipv4(host, what), port
+
+
+def interface_towards(address: str) -> str:
+    """This host's IPv4 address that routes to ``address`` (a UDP connect: nothing is sent)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        try:
+            sock.connect((address, DEFAULT_DISCOVERY_PORT))
+        except OSError as exc:
+            raise NetworkError(f'discovery server {address}: no route from this host '
+                               f'({exc.strerror})') from None
+        return str(sock.getsockname()[0])
+
+
+def config_from_env(env: Mapping[str, str]) -> NetworkConfig:
+    """The :class:`NetworkConfig` the ``SRM_NETWORK*`` variables describe (local if unset)."""
+    mode = env.get(ENV_NETWORK, '').strip() or 'local'
+    server_text = env.get(ENV_DISCOVERY_SERVER, '').strip()
+    server = parse_discovery_server(server_text) if server_text else None
+    iface = env.get(ENV_INTERFACE, '').strip() or None
+    if iface is not None:
+        iface = _ipv4(iface, ENV_INTERFACE)
+    if mode == 'local' and server is not None:
+        raise NetworkError(f'{ENV_DISCOVERY_SERVER} is set but {ENV_NETWORK} is not lab')
+    return NetworkConfig(mode=mode, discovery_server=server, interface=iface)
+
+
+def _config_dirs() -> list[Path]:
+    dirs = [Path(__file__).resolve().parents[1] / 'config']
+    try:  # an installed (non-symlink) package: share/srm_stand/config
+        from ament_index_python.packages import get_package_share_directory
+
+        dirs.append(Path(get_package_share_directory('srm_stand')) / 'config')
+    except (ImportError, LookupError, KeyError, ValueError):
+        pass
+    return dirs
+
+
+def local_profile_path() -> Path:
+    """The shipped loopback-only Fast DDS profile (``config/fastdds_local.xml``)."""
+    for folder in _config_dirs():
+        path = folder / LOCAL_PROFILE_NAME
+        if path.is_file():
+            return path
+    raise NetworkError(f'{LOCAL_PROFILE_NAME} not found in {", ".join(str(d) for d in _config_dirs())}')
+
+
+def _profile_cache() -> Path:
+    base = os.environ.get('XDG_RUNTIME_DIR') or tempfile.gettempdir()
+    folder = Path(base) / f'srm-stand-fastdds-{os.getuid()}'
+    folder.mkdir(mode=0o700, exist_ok=True)
+    return folder
+
+
+def _is_ours(path: str) -> bool:
+    """Whether a profiles file is one srm-stand ships or writes (so a mode change may replace it)."""
+    if not path:
+        return True
+    p = Path(path)
+    name = p.name
+    return name in (LOCAL_PROFILE_NAME, 'fastdds_replay.xml') or name.startswith(_LAB_PROFILE_PREFIX)
+
+
+def lab_profile_xml(interface: str) -> str:
+    """Fast DDS profile of the lab mode: shared memory + UDPv4 on ``interface`` only."""
+    iface = str(ipaddress.IPv4Address(interface))
+    return f"""<?xml version="1.0" encoding="UTF-8" ?>
+<!-- Written by srm_stand.network for the lab-network mode (docs/network.md): shared memory
+     between the nodes of this host, UDPv4 on {iface} only. Discovery goes through the
+     discovery server (ROS_DISCOVERY_SERVER, ROS_SUPER_CLIENT): no multicast. -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>srm_shm</transport_id>
+      <type>SHM</type>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>srm_udp_lab</transport_id>
+      <type>UDPv4</type>
+      <interfaceWhiteList>
+        <address>{iface}</address>
+      </interfaceWhiteList>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="srm_lab_participant" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>srm_shm</transport_id>
+        <transport_id>srm_udp_lab</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+{_WRITER_PROFILE}</profiles>
+"""
+
+
+def _write_lab_profile(interface: str) -> Path:
+    text = lab_profile_xml(interface)
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    path = _profile_cache() / f'{_LAB_PROFILE_PREFIX}{digest}.xml'
+    if not path.is_file():
+        tmp = path.with_suffix(f'.{os.getpid()}.tmp')
+        tmp.write_text(text)
+        os.replace(tmp, path)  # atomic: concurrent nodes write the same content
+    return path
+
+
+def configure_environment(config: NetworkConfig, env: MutableMapping[str, str]) -> MutableMapping[str, str]:
+    """Set the Fast DDS / rmw variables of ``config`` in ``env`` (returned too).
+
+    A ``FASTRTPS_DEFAULT_PROFILES_FILE`` the user pointed at a profile of their own is kept
+    in local mode (they chose their transports); the lab mode always uses its own profile.
+
+    Raises
+    ------
+    NetworkError
+        No route to the discovery server, or the shipped profile is missing.
+    """
+    env[ENV_NETWORK] = config.mode
+    if env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
+        return env
+    for name in ('ROS_DISCOVERY_SERVER', 'ROS_SUPER_CLIENT', 'ROS_LOCALHOST_ONLY', 'ROS_STATIC_PEERS'):
+        env.pop(name, None)
+    if config.mode == 'local':
+        env.pop(ENV_DISCOVERY_SERVER, None)
+        current = env.get(_PROFILE_ENV, '')
+        if _is_ours(current):
+            env[_PROFILE_ENV] = str(local_profile_path())
+            env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SYSTEM_DEFAULT'
+        elif env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '') in ('', 'SYSTEM_DEFAULT'):
+            env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        return env
+    assert config.discovery_server is not None
+    host, port = config.discovery_server
+    iface = config.interface or interface_towards(host)
+    env[ENV_DISCOVERY_SERVER] = f'{host}:{port}'
+    if config.interface:
+        env[ENV_INTERFACE] = config.interface
+    env[_PROFILE_ENV] = str(_write_lab_profile(iface))
+    env['ROS_DISCOVERY_SERVER'] = f'{host}:{port}'
+    env['ROS_SUPER_CLIENT'] = 'TRUE'
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SYSTEM_DEFAULT'
+    return env
+
+
+def apply_to_process(prog: str) -> bool:
+    """Configure this process's DDS from ``SRM_NETWORK*`` before ``rclpy.init``.
+
+    Prints one line ``PROG: error: ...`` to stderr and returns False when the settings are
+    unusable (the node must then exit with code 2); True otherwise.
+    """
+    try:
+        configure_environment(config_from_env(os.environ), os.environ)
+    except NetworkError as exc:
+        print(f'{prog}: error: {exc}', file=sys.stderr)
+        return False
+    return True
+
+
+# ---------------------------------------------------------------------------------------------
+# Socket table (/proc): which addresses a process's sockets are bound to
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SocketEntry:
+    """One IP socket of a process, from ``/proc/net/{udp,udp6,tcp,tcp6}``."""
+
+    protocol: str
+    address: str
+    port: int
+    #: TCP state (``'LISTEN'``, ``'ESTABLISHED'``, ...) or ``'UDP'``
+    state: str
+
+    @property
+    def loopback(self) -> bool:
+        """Bound to a loopback address (127.0.0.0/8, ::1, or IPv4-mapped loopback)."""
+        addr = ipaddress.ip_address(self.address)
+        if isinstance(addr, ipaddress.IPv6Address) and addr.ipv4_mapped is not None:
+            addr = addr.ipv4_mapped
+        return addr.is_loopback
+
+
+_TCP_STATES = {1: 'ESTABLISHED', 2: 'SYN_SENT', 3: 'SYN_RECV', 4: 'FIN_WAIT1', 5: 'FIN_WAIT2',
+               6: 'TIME_WAIT', 7: 'CLOSE', 8: 'CLOSE_WAIT', 9: 'LAST_ACK', 10: 'LISTEN', 11: 'CLOSING'}
+
+
+def _socket_inodes(pid: int) -> set[int]:
+    inodes = set()
+    fd_dir = Path(f'/proc/{pid}/fd')
+    try:
+        fds = list(fd_dir.iterdir())
+    except OSError as exc:
+        raise NetworkError(f'{fd_dir}: cannot list ({exc.strerror})') from None
+    for fd in fds:
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue  # closed meanwhile
+        if target.startswith('socket:['):
+            inodes.add(int(target[8:-1]))
+    return inodes
+
+
+def _address(hex_addr: str) -> str:
+    raw = bytes.fromhex(hex_addr)
+    if len(raw) == 4:
+        return socket.inet_ntop(socket.AF_INET, raw[::-1])
+    words = b''.join(raw[i:i + 4][::-1] for i in range(0, 16, 4))
+    return socket.inet_ntop(socket.AF_INET6, words)
+
+
+def process_sockets(pids: Sequence[int]) -> dict[int, list[SocketEntry]]:
+    """The UDP and TCP sockets of each process, mapped through ``/proc/PID/fd`` inodes.
+
+    Reads the socket tables of the processes' own network namespace
+    (``/proc/PID/net/...``), so it also works for processes in another namespace.
+    """
+    out: dict[int, list[SocketEntry]] = {}
+    for pid in pids:
+        inodes = _socket_inodes(pid)
+        entries: list[SocketEntry] = []
+        for proto in ('udp', 'udp6', 'tcp', 'tcp6'):
+            table = Path(f'/proc/{pid}/net/{proto}')
+            try:
+                lines = table.read_text().splitlines()[1:]
+            except OSError:
+                continue  # no IPv6 in that kernel, or the process exited
+            for line in lines:
+                cols = line.split()
+                if len(cols) < 10 or int(cols[9]) not in inodes:
+                    continue
+                addr, port = cols[1].rsplit(':', 1)
+                state = 'UDP' if proto.startswith('udp') else _TCP_STATES.get(int(cols[3], 16), cols[3])
+                entries.append(SocketEntry(proto, _address(addr), int(port, 16), state))
+        out[pid] = entries
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# srm discovery-server
+# ---------------------------------------------------------------------------------------------
+
+
+def find_discovery_server() -> Path:
+    """The ``fast-discovery-server`` executable the Fast DDS wheel installs next to Python."""
+    import shutil
+
+    candidates = [Path(sys.executable).parent / 'fast-discovery-server']
+    found = shutil.which('fast-discovery-server')
+    if found:
+        candidates.append(Path(found))
+    for path in candidates:
+        if path.is_file() and os.access(path, os.X_OK):
+            return path
+    raise NetworkError('fast-discovery-server not found next to the Python interpreter or on PATH '
+                       '(it comes with the ros-fastrtps wheel)')
+
+
+def discovery_server_main(argv: Sequence[str] | None = None) -> int:
+    """``srm discovery-server``: run the Fast DDS discovery server of the lab-network mode."""
+    import argparse
+    import signal
+    import subprocess
+
+    parser = argparse.ArgumentParser(
+        prog='srm discovery-server',
+        description='Run the Fast DDS discovery server for --network lab (docs/network.md). '
+                    'Nodes find each other through it; there is no multicast.')
+    parser.add_argument('--listen', default='127.0.0.1', metavar='ADDR',
+                        help='IPv4 address of this host to listen on (default 127.0.0.1; '
+                             'the lab interface address for other hosts to reach it)')
+    parser.add_argument('--port', type=int, default=DEFAULT_DISCOVERY_PORT,
+                        help=f'UDP port (default {DEFAULT_DISCOVERY_PORT})')
+    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    try:
+        listen = _ipv4(args.listen, '--listen')
+        if not 1 <= args.port <= 65535:
+            raise NetworkError(f'--port {args.port}: outside 1..65535')
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            try:
+                probe.bind((listen, args.port))
+            except OSError as exc:
+                raise NetworkError(f'--listen {listen}:{args.port}: cannot bind ({exc.strerror})') from None
+        exe = find_discovery_server()
+    except NetworkError as exc:
+        parser.exit(2, f'srm discovery-server: error: {exc}\n')
+    env = dict(os.environ)
+    env.pop(_PROFILE_ENV, None)  # the server's transports come from -l/-p only
+    for name in ('ROS_DISCOVERY_SERVER', 'ROS_SUPER_CLIENT'):
+        env.pop(name, None)
+    print(f'srm discovery-server: listening on {listen}:{args.port}; on every host: '
+          f'--network lab --discovery-server {listen}:{args.port} '
+          f'(or {ENV_NETWORK}=lab {ENV_DISCOVERY_SERVER}={listen}:{args.port})', flush=True)
+    proc = subprocess.Popen([str(exe), '-i', '0', '-l', listen, '-p', str(args.port)], env=env,
+                            stdout=subprocess.DEVNULL)
+
+    def forward(sig: int, _frame: object) -> None:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+
+    signal.signal(signal.SIGINT, forward)
+    signal.signal(signal.SIGTERM, forward)
+    rc = proc.wait()
+    return 0 if rc in (0, -signal.SIGINT, -signal.SIGTERM, 130) else rc

@@ -1,0 +1,212 @@
+"""srm_stand.network: local mode (every DDS socket on loopback), lab-mode settings, socket table."""
+
+from __future__ import annotations
+
+import os
+import re
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from xml.etree import ElementTree
+
+import pytest
+
+from srm_stand import network
+from srm_stand.errors import NetworkError
+from srm_stand.network import NetworkConfig, config_from_env, configure_environment, parse_discovery_server
+
+REPO = Path(__file__).resolve().parents[2]
+NS = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
+
+
+# ---------------------------------------------------------------------------------------------
+# settings
+# ---------------------------------------------------------------------------------------------
+
+
+def test_parse_discovery_server() -> None:
+    assert parse_discovery_server('10.203.0.1:11811') == ('10.203.0.1', 11811)
+    assert parse_discovery_server(' 127.0.0.1:14520 ') == ('127.0.0.1', 14520)
+    assert parse_discovery_server('127.0.0.1') == ('127.0.0.1', 11811)
+    assert parse_discovery_server('localhost:9000') == ('127.0.0.1', 9000)
+
+
+@pytest.mark.parametrize(('text', 'match'), [
+    ('', r"discovery server '': expected HOST:PORT"),
+    ('10.0.0.1:0', r"discovery server '10.0.0.1:0': port 0 outside 1..65535"),
+    ('10.0.0.1:70000', r'port 70000 outside 1..65535'),
+    ('10.0.0.1:abc', r"port 'abc' is not a number"),
+    (':11811', r"discovery server ':11811': no host"),
+    ('a;b', r'expected HOST:PORT \(one server\)'),
+    ('no-such-host.invalid:11811', r"discovery server 'no-such-host.invalid': not an IPv4 address"),
+])
+def test_parse_discovery_server_bad(text: str, match: str) -> None:
+    with pytest.raises(NetworkError, match=match):
+        parse_discovery_server(text)
+
+
+def test_config_from_env() -> None:
+    assert config_from_env({}) == NetworkConfig('local')
+    cfg = config_from_env({'SRM_NETWORK': 'lab', 'SRM_DISCOVERY_SERVER': '127.0.0.1:11900'})
+    assert cfg == NetworkConfig('lab', ('127.0.0.1', 11900))
+    with pytest.raises(NetworkError, match=r"network mode 'wan': expected one of local, lab"):
+        config_from_env({'SRM_NETWORK': 'wan'})
+    with pytest.raises(NetworkError, match=r'network mode lab needs a discovery server .*SRM_DISCOVERY_'):
+        config_from_env({'SRM_NETWORK': 'lab'})
+    with pytest.raises(NetworkError, match=r'SRM_DISCOVERY_SERVER is set but SRM_NETWORK is not lab'):
+        config_from_env({'SRM_DISCOVERY_SERVER': '127.0.0.1:1'})
+    with pytest.raises(NetworkError, match=r"SRM_NETWORK_INTERFACE 'eth9': not an IPv4 address"):
+        config_from_env({'SRM_NETWORK': 'lab', 'SRM_DISCOVERY_SERVER': '127.0.0.1:1',
+                         'SRM_NETWORK_INTERFACE': 'eth9'})
+
+
+def test_local_profile_keeps_loopback_and_replay_timing() -> None:
+    """The shipped profile: only SHM + UDPv4 allowed on 127.0.0.1, and the replay's 5 ms heartbeat."""
+    root = ElementTree.parse(network.local_profile_path()).getroot()
+    kinds = {d.findtext(f'{NS}transport_id'): d for d in root.iter(f'{NS}transport_descriptor')}
+    assert {d.findtext(f'{NS}type') for d in kinds.values()} == {'SHM', 'UDPv4'}
+    udp = next(d for d in kinds.values() if d.findtext(f'{NS}type') == 'UDPv4')
+    assert [a.text for a in udp.iter(f'{NS}address')] == ['127.0.0.1']
+    part = root.find(f'{NS}participant')
+    assert part is not None and part.get('is_default_profile') == 'true'
+    assert part.findtext(f'{NS}rtps/{NS}useBuiltinTransports') == 'false'
+    assert sorted(t.text for t in part.iter(f'{NS}transport_id')) == sorted(kinds)
+    for tag in ('metatrafficUnicastLocatorList', 'initialPeersList'):
+        addrs = [a.text for a in part.iter(f'{NS}{tag}') for a in a.iter(f'{NS}address')]
+        assert addrs == ['127.0.0.1'], tag
+    hb = root.find(f'{NS}data_writer/{NS}times/{NS}heartbeatPeriod')
+    assert hb is not None and (hb.findtext(f'{NS}sec'), hb.findtext(f'{NS}nanosec')) == ('0', '5000000')
+
+
+def test_configure_local_and_lab(tmp_path: Path) -> None:
+    env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DISCOVERY_SERVER': 'x'}
+    configure_environment(NetworkConfig(), env)
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(network.local_profile_path())
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SYSTEM_DEFAULT'
+    assert 'ROS_DISCOVERY_SERVER' not in env
+    # a profile of the user's own is kept, and rmw's LOCALHOST range then limits discovery
+    own = tmp_path / 'mine.xml'
+    env = {'FASTRTPS_DEFAULT_PROFILES_FILE': str(own)}
+    configure_environment(NetworkConfig(), env)
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(own)
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    # lab mode: discovery-server client, UDP on the interface that routes to the server
+    env = dict(env)
+    configure_environment(NetworkConfig('lab', ('127.0.0.1', 11900)), env)
+    assert env['ROS_DISCOVERY_SERVER'] == '127.0.0.1:11900'
+    assert env['ROS_SUPER_CLIENT'] == 'TRUE'
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SYSTEM_DEFAULT'
+    lab = Path(env['FASTRTPS_DEFAULT_PROFILES_FILE'])
+    root = ElementTree.parse(lab).getroot()
+    assert [a.text for a in root.iter(f'{NS}address')] == ['127.0.0.1']
+    assert root.find(f'{NS}data_writer/{NS}times/{NS}heartbeatPeriod') is not None
+    # back to local: the lab profile is ours, so it is replaced
+    configure_environment(NetworkConfig(), env)
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(network.local_profile_path())
+    assert 'ROS_SUPER_CLIENT' not in env
+
+
+def test_process_sockets_sees_real_sockets() -> None:
+    """The /proc socket table, checked against sockets this test binds itself."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as lo, \
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as anyaddr, \
+            socket.socket(socket.AF_INET6, socket.SOCK_STREAM) as tcp6:
+        lo.bind(('127.0.0.1', 0))
+        anyaddr.bind(('0.0.0.0', 0))
+        tcp6.bind(('::1', 0))
+        tcp6.listen()
+        mine = network.process_sockets([os.getpid()])[os.getpid()]
+        found = {(e.protocol, e.address, e.port): e for e in mine}
+        a = found[('udp', '127.0.0.1', lo.getsockname()[1])]
+        b = found[('udp', '0.0.0.0', anyaddr.getsockname()[1])]
+        c = found[('tcp6', '::1', tcp6.getsockname()[1])]
+    assert a.loopback and a.state == 'UDP'
+    assert not b.loopback
+    assert c.loopback and c.state == 'LISTEN'
+    with pytest.raises(NetworkError, match=r'/proc/999999999/fd: cannot list'):
+        network.process_sockets([999_999_999])
+
+
+# ---------------------------------------------------------------------------------------------
+# the real graph in the default mode: no socket beyond loopback
+# ---------------------------------------------------------------------------------------------
+
+
+class _Run:
+    """``srm run ...`` in a child process; output lines collected."""
+
+    def __init__(self, args: list[str], env: dict[str, str]) -> None:
+        self.proc = subprocess.Popen([sys.executable, '-m', 'srm_stand.cli', 'run', *args],
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True)
+        self.lines: list[str] = []
+        self._t = threading.Thread(target=self._read, daemon=True)
+        self._t.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip('\n'))
+
+    def pids(self) -> dict[str, int]:
+        out = {}
+        for line in list(self.lines):
+            m = re.search(r'started (\S+) \(pid (\d+)\)', line)
+            if m:
+                out[m.group(1)] = int(m.group(2))
+        return out
+
+    def stop(self) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(2)
+            try:
+                self.proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+        self._t.join(timeout=5)
+        return self.proc.wait()
+
+
+def _user_shell_env() -> dict[str, str]:
+    """The environment of a user's shell after ``source tools/env.sh`` (as the tests have it),
+    with the ROS_DOMAIN_ID of this test run."""
+    return os.environ.copy()
+
+
+@pytest.mark.ros
+def test_default_graph_listens_on_loopback_only(tmp_path: Path) -> None:
+    """`srm run --foxglove` (every node, looping replay): each node's UDP/TCP sockets, read from
+    /proc/net/{udp,udp6,tcp,tcp6} through /proc/PID/fd, are bound to loopback only."""
+    bag = REPO / 'bags' / 'sprm01_288K_nominal'
+    if not bag.exists():
+        pytest.skip(f'{bag} not generated')
+    run = _Run(['--bag', str(bag), '--record', str(tmp_path / 'rec'), '--foxglove', '--foxglove-port', '0',
+                '--', '-p', 'loop:=true'], _user_shell_env())
+    seen: dict[str, set[network.SocketEntry]] = {}
+    try:
+        t_end = time.monotonic() + 60
+        while time.monotonic() < t_end and run.proc.poll() is None and len(run.pids()) < 5:
+            time.sleep(0.2)
+        time.sleep(5.0)  # rclpy up, discovery done, blocks flowing
+        pids = run.pids()
+        assert len(pids) >= 5, '\n'.join(run.lines)
+        for _ in range(3):
+            for name, pid in pids.items():
+                try:
+                    entries = network.process_sockets([pid])[pid]
+                except NetworkError:  # exited: the launcher stops the graph, asserted below
+                    continue
+                seen.setdefault(name, set()).update(entries)
+            time.sleep(0.5)
+    finally:
+        rc = run.stop()
+    assert rc == 0, '\n'.join(run.lines[-30:])
+    for name, entries in seen.items():
+        udp = [e for e in entries if e.protocol.startswith('udp')]
+        assert udp, f'{name} has no UDP socket: the check would not see DDS'
+        outside = sorted(f'{e.protocol} {e.address}:{e.port} {e.state}' for e in entries if not e.loopback)
+        assert not outside, f'{name} has sockets beyond loopback: {outside}'
+    assert set(seen) >= {'srm_stand.replay_node', 'srm_stand.recorder_node', 'srm_analysis.analysis_node',
+                         'srm_flight.flight_node', 'srm_stand.foxglove_bridge_node'}
