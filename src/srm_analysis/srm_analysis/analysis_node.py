@@ -26,10 +26,8 @@ from typing import Any
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import FluidPressure
 
 from srm_analysis.detection import LEVEL_NAMES, PERTURBED, UNSTABLE, Event, flag_names
@@ -46,6 +44,8 @@ from srm_interfaces.msg import (
     SampleBlock,
     Spectrum,
 )
+from srm_stand import topics
+from srm_stand.base_node import GraphNode, run_node
 from srm_stand.errors import DataFileError
 
 __all__ = ['PARAMETERS', 'AnalysisNode', 'main']
@@ -110,7 +110,7 @@ def _stamp(msg_stamp: Any, ns: int) -> None:
     msg_stamp.sec, msg_stamp.nanosec = int(sec), int(nsec)
 
 
-class AnalysisNode(Node):
+class AnalysisNode(GraphNode):
     """Live analysis node (see the module docstring)."""
 
     def __init__(self) -> None:
@@ -137,18 +137,20 @@ class AnalysisNode(Node):
             depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
         )
         self.pub_spectrum = self.create_publisher(
-            Spectrum, '/analysis/spectrum', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+            Spectrum,
+            topics.ANALYSIS_SPECTRUM.name,
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
         )
-        self.pub_status = self.create_publisher(InstabilityStatus, '/analysis/status', reliable)
-        self.pub_event = self.create_publisher(InstabilityEvent, '/analysis/events', events_qos)
-        self.pub_mean = self.create_publisher(FluidPressure, '/analysis/mean_pressure', reliable)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.pub_response = self.create_publisher(ResponsePrediction, '/analysis/response', 10)
+        self.pub_status = self.create_publisher(InstabilityStatus, topics.ANALYSIS_STATUS.name, reliable)
+        self.pub_event = self.create_publisher(InstabilityEvent, topics.ANALYSIS_EVENTS.name, events_qos)
+        self.pub_mean = self.create_publisher(FluidPressure, topics.ANALYSIS_MEAN_PRESSURE.name, reliable)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name, 10)
+        self.pub_response = self.create_publisher(ResponsePrediction, topics.ANALYSIS_RESPONSE.name, 10)
         self.publish_response_enabled = bool(p('publish_response').value)
         self._warned: set[str] = set()
-        self.create_subscription(SampleBlock, '/stand/pressure/block', self._on_block, reliable)
-        self.create_subscription(FiringInfo, '/stand/firing', self._on_firing, latched)
-        self.create_subscription(ReplayStatus, '/stand/replay/status', self._on_replay, 10)
+        self.create_subscription(SampleBlock, topics.STAND_PRESSURE_BLOCK.name, self._on_block, reliable)
+        self.create_subscription(FiringInfo, topics.STAND_FIRING.name, self._on_firing, latched)
+        self.create_subscription(ReplayStatus, topics.REPLAY_STATUS.name, self._on_replay, 10)
         self._last: dict[str, Status] = {}
         self._last_block = 0.0
         self._open_data = False
@@ -231,7 +233,9 @@ class AnalysisNode(Node):
             block = _MsgBlock(msg)
             result = self.analyzer.feed(block)
         except Exception as exc:
-            self.get_logger().error(f'/stand/pressure/block: message rejected ({type(exc).__name__}: {exc})')
+            self.get_logger().error(
+                f'{topics.STAND_PRESSURE_BLOCK.name}: message rejected ({type(exc).__name__}: {exc})'
+            )
             return
         self._last_block = time.monotonic()
         self._open_data = True
@@ -251,6 +255,16 @@ class AnalysisNode(Node):
         self._publish_diagnostics()
 
     # ----------------------------------------------------------------- outputs
+    def on_shutdown(self, executor: SingleThreadedExecutor) -> None:
+        """Close and publish the open events, and let DDS deliver them (0.3 s)."""
+        try:
+            self.end_of_data('shutdown')
+            deadline = time.monotonic() + 0.3
+            while time.monotonic() < deadline and rclpy.ok():
+                executor.spin_once(timeout_sec=0.05)
+        except Exception as exc:
+            self.get_logger().error(f'open events not published at shutdown ({type(exc).__name__}: {exc})')
+
     def end_of_data(self, reason: str) -> None:
         """Close and publish open events (end of data / shutdown)."""
         self._publish_events(self.analyzer.finish(reason))
@@ -433,39 +447,11 @@ class _MsgBlock:
 
 def main(args: list[str] | None = None) -> int:
     """Run the analysis node until Ctrl-C; open events are published before exiting."""
-    # No rclpy signal handler: the context stays valid after Ctrl-C so the open events
-    # can still be published.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    try:
-        node = AnalysisNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except AnalysisError as exc:
-        print(f'analysis_node: {exc}', file=sys.stderr)
-        return 2
-    except Exception as exc:  # parameter type/range errors from rclpy: one line naming it
-        if type(exc).__name__ in (
-            'InvalidParameterValueException',
-            'InvalidParameterTypeException',
-            'ParameterUninitializedException',
-        ):
-            print(f'analysis_node: {exc}', file=sys.stderr)
-            return 2
-        raise
-    finally:
-        if node is not None:
-            try:
-                node.end_of_data('shutdown')
-                deadline = time.monotonic() + 0.3
-                while time.monotonic() < deadline and rclpy.ok():  # let DDS deliver the last events
-                    rclpy.spin_once(node, timeout_sec=0.05)
-            except Exception:
-                pass
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    # run_node installs no rclpy signal handler: the context stays valid after Ctrl-C so the
+    # open events can still be published (on_shutdown).
+    argv = list(sys.argv[1:] if args is None else args)
+    return run_node(AnalysisNode, name='analysis_node', ros_args=argv, errors=(AnalysisError,),
+                    error_prefix='analysis_node: ')
 
 
 if __name__ == '__main__':

@@ -50,15 +50,16 @@ import numpy as np
 from srm_analysis.detection import LEVEL_NAMES
 from srm_analysis.errors import AnalysisError, ReportError
 from srm_analysis.pipeline import AnalysisConfig
+from srm_stand import topics
 
 __all__ = ['RunData', 'find_runs', 'load_run', 'main', 'make_report']
 
-STATUS_TOPIC = '/analysis/status'
-EVENTS_TOPIC = '/analysis/events'
-SPECTRUM_TOPIC = '/analysis/spectrum'
-RESPONSE_TOPIC = '/analysis/response'
-FLIGHT_STATE_TOPIC = '/flight/state'
-FLIGHT_SUMMARY_TOPIC = '/flight/summary'
+STATUS_TOPIC = topics.ANALYSIS_STATUS.name
+EVENTS_TOPIC = topics.ANALYSIS_EVENTS.name
+SPECTRUM_TOPIC = topics.ANALYSIS_SPECTRUM.name
+RESPONSE_TOPIC = topics.ANALYSIS_RESPONSE.name
+FLIGHT_STATE_TOPIC = topics.FLIGHT_STATE.name
+FLIGHT_SUMMARY_TOPIC = topics.FLIGHT_SUMMARY.name
 _DEFAULTS = AnalysisConfig()
 _LEVEL_COLOURS = {1: '#f2c744', 2: '#d9534f'}
 _FLIGHT_FIELDS = ('t', 'x', 'y', 'v', 'mach', 'alpha', 'omega', 'phi', 'theta', 'mass', 'thrust')

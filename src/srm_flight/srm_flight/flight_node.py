@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import struct
+import sys
 import time
 import warnings
 from typing import Any
@@ -28,9 +29,6 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from srm_flight.atmosphere import isa_scalar
@@ -40,6 +38,8 @@ from srm_flight.rocket import load_rocket
 from srm_flight.thrust import ThrustTable, load_thrust
 from srm_flight.trajectory import Flight, FlightResult, Phase, Summary, check_elevation, simulate
 from srm_interfaces.msg import FiringInfo, FlightState, FlightSummary
+from srm_stand import topics
+from srm_stand.base_node import GraphNode, run_node
 
 __all__ = ['FlightNode', 'decode_wrench_stamped', 'main']
 
@@ -71,7 +71,7 @@ def _fp(description: str, lo: float, hi: float) -> ParameterDescriptor:
     )
 
 
-class FlightNode(Node):
+class FlightNode(GraphNode):
     """Pitch-plane flight of the rocket driven by /stand/thrust (see module docstring)."""
 
     def __init__(self) -> None:
@@ -152,9 +152,9 @@ class FlightNode(Node):
         latched = QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
         )
-        self.pub_state = self.create_publisher(FlightState, '/flight/state', reliable)
-        self.pub_path = self.create_publisher(Path, '/flight/path', QoSProfile(depth=1))
-        self.pub_summary = self.create_publisher(FlightSummary, '/flight/summary', latched)
+        self.pub_state = self.create_publisher(FlightState, topics.FLIGHT_STATE.name, reliable)
+        self.pub_path = self.create_publisher(Path, topics.FLIGHT_PATH.name, QoSProfile(depth=1))
+        self.pub_summary = self.create_publisher(FlightSummary, topics.FLIGHT_SUMMARY.name, latched)
         # /stand/thrust at 1 kHz: one executor callback per message would cost a third of a
         # core in rclpy, so the subscription lives on a helper node that is never spun and a
         # 20 Hz timer drains it, reading stamp and force.x from the raw CDR in place. Its
@@ -164,13 +164,13 @@ class FlightNode(Node):
         )
         self._thrust_sub = self._rx_node.create_subscription(
             WrenchStamped,
-            '/stand/thrust',
+            topics.STAND_THRUST.name,
             lambda _msg: None,
             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
             raw=True,
         )
         self.create_timer(0.05, self._on_timer)
-        self.create_subscription(FiringInfo, '/stand/firing', self._on_firing, latched)
+        self.create_subscription(FiringInfo, topics.STAND_FIRING.name, self._on_firing, latched)
         self._reset()
         self.get_logger().info(
             f'flight node ready: elevation {self.elevation_deg:g} deg, rocket {self.rocket_name}'
@@ -425,7 +425,7 @@ class FlightNode(Node):
         msg.total_impulse = s.total_impulse
         msg.statically_stable = s.statically_stable
         msg.rocket = self.rocket.source
-        msg.thrust_source = '/stand/thrust'
+        msg.thrust_source = topics.STAND_THRUST.name
         msg.reference_source = self.reference_source
         ref = self.reference
         msg.has_reference = ref is not None
@@ -434,24 +434,13 @@ class FlightNode(Node):
         return msg
 
 
-def main(args: list[str] | None = None) -> None:
+def main(args: list[str] | None = None) -> int:
     """Run the flight node (``python -m srm_flight.flight_node --ros-args ...``)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = FlightNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (FlightError, InvalidParameterValueException) as exc:
-        # bad parameter or data file: one line, no traceback
-        print(f'flight_node: {exc}', flush=True)
-        raise SystemExit(1) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    argv = list(sys.argv[1:] if args is None else args)
+    # bad parameter or data file: one line on stdout, exit 1, no traceback
+    return run_node(FlightNode, name='flight_node', ros_args=argv, errors=(FlightError,), error_code=1,
+                    error_prefix='flight_node: ', error_stream=sys.stdout)
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -22,6 +22,7 @@ from typing import Any
 
 from srm_stand.errors import BridgeError, RecorderError
 from srm_stand.recorder import message_definition
+from srm_stand.topics import FOXGLOVE_TOPICS, TOPICS
 
 __all__ = [
     'DEFAULT_PORT',
@@ -35,25 +36,10 @@ __all__ = [
 ]
 
 DEFAULT_PORT = 8765
-#: Our topics and their types (docs/topics.md). The node takes each topic's type from the
-#: graph; this table documents the default selection and is what the shipped layout uses.
-TOPIC_TYPES: dict[str, str] = {
-    '/stand/pressure/block': 'srm_interfaces/msg/SampleBlock',
-    '/stand/thrust/block': 'srm_interfaces/msg/SampleBlock',
-    '/stand/pressure': 'sensor_msgs/msg/FluidPressure',
-    '/stand/thrust': 'geometry_msgs/msg/WrenchStamped',
-    '/stand/firing': 'srm_interfaces/msg/FiringInfo',
-    '/stand/replay/status': 'srm_interfaces/msg/ReplayStatus',
-    '/analysis/spectrum': 'srm_interfaces/msg/Spectrum',
-    '/analysis/status': 'srm_interfaces/msg/InstabilityStatus',
-    '/analysis/events': 'srm_interfaces/msg/InstabilityEvent',
-    '/analysis/mean_pressure': 'sensor_msgs/msg/FluidPressure',
-    '/analysis/response': 'srm_interfaces/msg/ResponsePrediction',
-    '/flight/state': 'srm_interfaces/msg/FlightState',
-    '/flight/summary': 'srm_interfaces/msg/FlightSummary',
-    '/flight/path': 'nav_msgs/msg/Path',
-    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
-}
+#: Our topics and their types (:mod:`srm_stand.topics`, docs/topics.md). The node takes each
+#: topic's type from the graph; this table documents the default selection and is what the
+#: shipped layout uses.
+TOPIC_TYPES: dict[str, str] = {name: TOPICS[name].type for name in FOXGLOVE_TOPICS}
 #: Topics served by default: the stand, the analysis and the flight.
 DEFAULT_TOPICS: tuple[str, ...] = tuple(TOPIC_TYPES)
 

@@ -24,14 +24,12 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
-from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from srm_stand.bag_io import message_class
+from srm_stand.base_node import GraphNode, run_node
 from srm_stand.errors import BridgeError, SrmStandError
 from srm_stand.foxglove_bridge import (
     DEFAULT_PORT,
@@ -45,7 +43,7 @@ from srm_stand.foxglove_bridge import (
 __all__ = ['FoxgloveBridgeNode', 'main']
 
 
-class FoxgloveBridgeNode(Node):
+class FoxgloveBridgeNode(GraphNode):
     """Raw subscriptions to the selected topics, forwarded to a Foxglove WebSocket server."""
 
     def __init__(self, **kwargs: Any) -> None:
@@ -251,31 +249,7 @@ def main(args: Sequence[str] | None = None) -> int:
     extra = _cli_overrides(own)
     if extra:
         ros_args = ['--ros-args', *extra, *ros_args[1:]]
-    try:
-        rclpy.init(args=['foxglove_bridge', *ros_args])
-    except Exception as exc:  # rclpy's RCLInvalidROSArgsError is not exported
-        print(f'foxglove_bridge: error: {exc}'.splitlines()[0], file=sys.stderr)
-        return 2
-    node = None
-    rc = 0
-    try:
-        node = FoxgloveBridgeNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except SrmStandError as exc:
-        print(f'foxglove_bridge: error: {exc}'.splitlines()[0], file=sys.stderr)
-        rc = 2
-    except Exception:
-        if rclpy.ok():
-            raise
-        # SIGTERM while the node was being built: rclpy shut the context down under it, so
-        # creating a subscription raised RCLError. That is a requested stop, not a crash.
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return rc
+    return run_node(FoxgloveBridgeNode, name='foxglove_bridge', ros_args=ros_args, errors=(SrmStandError,))
 
 
 if __name__ == '__main__':

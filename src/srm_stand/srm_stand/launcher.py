@@ -50,22 +50,26 @@ def _root() -> Path:
 
 @dataclass
 class NodeSpec:
-    """A node to start: display name, module and its own ``--ros-args``."""
+    """A node to start: display name, module, its own ``--ros-args`` and environment."""
 
     name: str
     module: str
     ros_args: list[str] = field(default_factory=list)
     #: appended after the forwarded arguments, so they always hold
     final_args: list[str] = field(default_factory=list)
+    #: environment variables set for this node only (on top of the launcher's environment)
+    env: dict[str, str] = field(default_factory=dict)
 
 
 class Graph:
     """The running node processes, with prefixed output and ordered shutdown."""
 
     def __init__(self, specs: Sequence[NodeSpec], forwarded: Sequence[str] = (), *,
-                 out: object = None) -> None:
+                 out: object = None, env: dict[str, str] | None = None) -> None:
         self.specs = list(specs)
         self.forwarded = list(forwarded)
+        #: environment variables set for every node (e.g. network/security options)
+        self.env = dict(env or {})
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self._threads: list[threading.Thread] = []
         self._print_lock = threading.Lock()
@@ -83,7 +87,7 @@ class Graph:
         for spec in self.specs:
             cmd = [sys.executable, '-u', '-m', spec.module, '--ros-args', *spec.ros_args, *self.forwarded,
                    *spec.final_args]
-            env = dict(os.environ, PYTHONUNBUFFERED='1', RCUTILS_COLORIZED_OUTPUT='0')
+            env = dict(os.environ, **self.env, **spec.env, PYTHONUNBUFFERED='1', RCUTILS_COLORIZED_OUTPUT='0')
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
                                     start_new_session=True)  # Ctrl-C reaches the launcher only
             self.procs[spec.name] = proc
@@ -203,22 +207,44 @@ def _build(args: argparse.Namespace, record: Path | None, notes: list[str]) -> l
     return specs
 
 
+def _graph_options(p: argparse.ArgumentParser) -> None:
+    """Options shared by ``srm run`` and ``srm demo`` (add new graph-wide options here)."""
+    p.add_argument('--bag', help='bag to replay (path, or a name in bags/)')
+    p.add_argument('--rate', type=float, help='replay rate factor (1 live pace, 0 as fast as possible)')
+    p.add_argument('--no-analysis', action='store_true', help='do not start the analysis node')
+    p.add_argument('--no-flight', action='store_true', help='do not start the flight node')
+    _foxglove_options(p)
+    p.add_argument('--params-file', metavar='FILE', help='ROS params file given to every node '
+                   '(sections /** or node names: replay_node, recorder, ...)')
+
+
 def _parser(prog: str) -> argparse.ArgumentParser:
+    """The ``srm run`` parser."""
     p = argparse.ArgumentParser(prog=prog,
                                 description='Start the srm-stand node graph (see docs/launcher.md).',
                                 epilog="Arguments after '--' are passed to every node inside --ros-args.")
-    p.add_argument('--bag', help='bag to replay (path, or a name in bags/)')
-    p.add_argument('--rate', type=float, help='replay rate factor (1 live pace, 0 as fast as possible)')
+    _graph_options(p)
     rec = p.add_mutually_exclusive_group()
     rec.add_argument('--record', metavar='DIR', help='record every topic into this new bag directory '
                      '(default runs/<UTC stamp>_<bag>/)')
     rec.add_argument('--no-record', action='store_true', help='do not start the recorder')
-    p.add_argument('--no-analysis', action='store_true', help='do not start the analysis node')
-    p.add_argument('--no-flight', action='store_true', help='do not start the flight node')
     p.add_argument('--no-replay', action='store_true', help='do not start the replay node (live stand)')
-    _foxglove_options(p)
-    p.add_argument('--params-file', metavar='FILE', help='ROS params file given to every node '
-                   '(sections /** or node names: replay_node, recorder, ...)')
+    return p
+
+
+def _demo_parser() -> argparse.ArgumentParser:
+    """The ``srm demo`` parser: the graph options with demo defaults, plus ``--grace``/``--no-report``."""
+    p = argparse.ArgumentParser(prog='srm demo', description=demo_main.__doc__)
+    _graph_options(p)
+    p.set_defaults(bag=DEFAULT_BAG, rate=1.0, no_replay=False)
+    p.add_argument('--grace', type=float, default=2.0,
+                   help='seconds the other nodes get to flush after the replay ends (default 2)')
+    p.add_argument('--no-report', action='store_true', help='do not write the HTML run report at the end')
+    for action in p._actions:  # the demo's own defaults in its help
+        if action.dest == 'bag':
+            action.help = f'shipped bag name or path (default {DEFAULT_BAG})'
+        elif action.dest == 'rate':
+            action.help = 'replay rate factor (default 1.0 = live pace; 0 = as fast as possible)'
     return p
 
 
@@ -337,33 +363,22 @@ def _summary(run_dir: Path) -> str:
 
 def demo_main(argv: Sequence[str] | None = None) -> int:
     """``srm demo``: replay a shipped firing through the whole graph into runs/<UTC stamp>_<bag>/."""
-    parser = argparse.ArgumentParser(prog='srm demo', description=demo_main.__doc__)
-    parser.add_argument('--bag', default=DEFAULT_BAG,
-                        help=f'shipped bag name or path (default {DEFAULT_BAG})')
-    parser.add_argument('--rate', type=float, default=1.0,
-                        help='replay rate factor (default 1.0 = live pace; 0 = as fast as possible)')
-    parser.add_argument('--no-analysis', action='store_true', help='do not start the analysis node')
-    parser.add_argument('--no-flight', action='store_true', help='do not start the flight node')
-    parser.add_argument('--grace', type=float, default=2.0,
-                        help='seconds the other nodes get to flush after the replay ends (default 2)')
-    parser.add_argument('--no-report', action='store_true',
-                        help='do not write the HTML run report at the end')
-    _foxglove_options(parser)
+    parser = _demo_parser()
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     try:
         bag = _resolve_bag(args.bag)
+        if args.params_file and not Path(args.params_file).is_file():
+            raise ReplayError(f'--params-file: {args.params_file} not found')
     except ReplayError as exc:
         parser.exit(2, f'srm demo: error: {exc}\n')
     run_dir = (_root() / 'runs' / f'{_stamp()}_{bag.name}').resolve()
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     pace = ('live pace' if args.rate == 1.0
             else 'as fast as possible' if args.rate == 0 else f'{args.rate:g}x')
-    ns = argparse.Namespace(bag=str(bag), rate=args.rate, params_file=None, no_analysis=args.no_analysis,
-                            no_flight=args.no_flight, no_replay=False, foxglove=args.foxglove,
-                            foxglove_port=args.foxglove_port)
+    args.bag = str(bag)
     notes: list[str] = []
     try:
-        specs = _build(ns, run_dir, notes)
+        specs = _build(args, run_dir, notes)
     except KeyboardInterrupt:  # Ctrl-C while checking the node modules: nothing started yet
         print('srm demo: interrupted before any node started', file=sys.stderr)
         return 130

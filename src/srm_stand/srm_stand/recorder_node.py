@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import re
-import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -37,16 +36,13 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 from srm_stand.bag_io import message_class
+from srm_stand.base_node import GraphNode, run_node
 from srm_stand.errors import RecorderError
 from srm_stand.recorder import DEFAULT_CHUNK_SIZE, BagRecorder, qos_profile, recover_bag
 
@@ -88,13 +84,12 @@ def _graph_type_hash(publishers: Sequence[Any]) -> str | None:
     return None
 
 
-class RecorderNode(Node):
+class RecorderNode(GraphNode):
     """Subscribe raw to the selected topics and write them into an MCAP bag."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('recorder', **kwargs)
         p = self._declare_parameters()
-        self._stop_requested = False
         self._subscriptions_by_topic: dict[str, Any] = {}
         self._skipped: set[str] = set()
         output = p['output'] or datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
@@ -240,14 +235,6 @@ class RecorderNode(Node):
             f'{" keep_all" if qos.history == HistoryPolicy.KEEP_ALL else f" keep_last {qos.depth}"}')
 
     # -- shutdown -----------------------------------------------------------------------
-    def request_stop(self) -> None:
-        """Ask the spin loop to stop (safe to call from a signal handler)."""
-        self._stop_requested = True
-
-    @property
-    def stop_requested(self) -> bool:
-        return self._stop_requested
-
     def close(self) -> None:
         """Close the bag (idempotent) and log what was recorded."""
         bag = getattr(self, 'bag', None)
@@ -331,41 +318,10 @@ def main(args: Sequence[str] | None = None) -> int:
         return _recover(recover_dirs)
     if extra:
         ros_args = ['--ros-args', *extra, *ros_args[1:]] if ros_args else ['--ros-args', *extra]
-    # Own handlers: a signal only sets a flag, so no KeyboardInterrupt can land inside a
-    # chunk write; the spin loop below notices it within 0.1 s and closes the bag.
-    try:
-        rclpy.init(args=['srm_record', *ros_args], signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:  # rclpy's RCLInvalidROSArgsError is not exported
-        print(f'recorder: {exc}'.splitlines()[0], file=sys.stderr)
-        return 1
-    node = None
-    stop = {'requested': False}
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        stop['requested'] = True
-        if node is not None:
-            node.request_stop()
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    status = 0
-    try:
-        node = RecorderNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok() and not stop['requested']:
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RecorderError as exc:
-        print(f'recorder: {exc}', file=sys.stderr)
-        status = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s, h in previous.items():
-            signal.signal(s, h)
-    return status
+    # A signal only sets a flag (also while the node is being built), so no KeyboardInterrupt
+    # can land inside a chunk write; the spin loop notices it within 0.1 s and closes the bag.
+    return run_node(RecorderNode, name='srm_record', ros_args=ros_args, errors=(RecorderError,),
+                    error_code=1, error_prefix='recorder: ', interruptible_build=False)
 
 
 if __name__ == '__main__':
