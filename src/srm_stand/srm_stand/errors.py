@@ -8,7 +8,9 @@ from __future__ import annotations
 __all__ = [
     'BagError',
     'BridgeError',
+    'DaqError',
     'DaqImportError',
+    'DaqProtocolError',
     'DataFileError',
     'NetworkError',
     'RecorderError',
@@ -33,6 +35,14 @@ class DataFileError(SrmStandError, ValueError):
 
 class BagError(SrmStandError):
     """A bag cannot be opened, or holds no usable data on the requested topic."""
+
+
+class DaqError(SrmStandError, ValueError):
+    """Live acquisition: a source, sender, trigger or acquisition parameter is unusable."""
+
+
+class DaqProtocolError(DaqError):
+    """Bytes received from a DAQ stream break the srm-daq framing (docs/daq-protocol.md)."""
 
 
 class DaqImportError(SrmStandError, ValueError):

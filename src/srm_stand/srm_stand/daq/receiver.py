@@ -1,0 +1,410 @@
+"""Receivers: a TCP server and a UDP socket feeding decoded frames into a bounded queue.
+
+Both put ``(kind, payload)`` items on an :class:`IngestQueue` that one consumer (the
+acquisition loop, :mod:`srm_stand.daq.acquisition`) drains into an
+:class:`~srm_stand.daq.session.Assembler`:
+
+* ``('hello', (Hello, peer))``, ``('data', Data)``, ``('bye', Bye)``,
+  ``('disconnect', session_id)``, ``('notice', Notice)``.
+
+The queue is bounded in bytes. TCP puts block when it is full, so the receiver stops
+reading the socket and the sender's ``send`` blocks: back-pressure, nothing dropped. UDP
+cannot be slowed down: a datagram that finds the queue full is dropped and counted
+(``overflow_frames``) and reported as an error; the sequence gap it leaves is counted as a
+gap by the assembler.
+
+Bad input (garbage, wrong magic or version, truncated or corrupted frames, absurd counts,
+a sender silent for ``hello_timeout``/``idle_timeout``, a second sender while one is
+streaming) gives one :class:`Notice` line naming the peer; the TCP connection gets an
+ERROR frame with that line and is closed; every other session keeps being served.
+Default address 127.0.0.1: another interface only when asked. No rclpy here.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+import threading
+import time
+from collections import deque
+from typing import Any
+
+from srm_stand.daq.protocol import (
+    HEADER_SIZE,
+    Bye,
+    Data,
+    Hello,
+    Keepalive,
+    decode_datagram,
+    encode_error,
+    read_frame,
+)
+from srm_stand.daq.session import Notice
+from srm_stand.errors import DaqError, DaqProtocolError
+
+__all__ = ['IngestQueue', 'TcpReceiver', 'UdpReceiver']
+
+
+class IngestQueue:
+    """Bounded (by bytes) FIFO between the network threads and the consumer.
+
+    Parameters
+    ----------
+    max_bytes : int
+        Capacity, bytes of sample payload.
+    """
+
+    def __init__(self, max_bytes: int = 64 << 20) -> None:
+        if max_bytes < 1:
+            raise DaqError(f"parameter 'queue_bytes': {max_bytes} must be >= 1")
+        self.max_bytes = int(max_bytes)
+        self._items: deque[tuple[str, Any, int]] = deque()
+        self._bytes = 0
+        self._cond = threading.Condition()
+        self.high_water = 0
+        self.overflow_frames = 0
+        self.overflow_bytes = 0
+
+    def put(self, kind: str, payload: Any, nbytes: int = 0, *, block: bool = True,
+            stop: threading.Event | None = None) -> bool:
+        """Queue one item; blocks while full (``block``), else returns False and counts the drop."""
+        with self._cond:
+            while self._bytes and self._bytes + nbytes > self.max_bytes:
+                if not block:
+                    self.overflow_frames += 1
+                    self.overflow_bytes += nbytes
+                    return False
+                self._cond.wait(timeout=0.2)
+                if stop is not None and stop.is_set():
+                    return False
+            self._items.append((kind, payload, nbytes))
+            self._bytes += nbytes
+            self.high_water = max(self.high_water, self._bytes)
+            self._cond.notify_all()
+            return True
+
+    def get(self, timeout: float | None = None) -> tuple[str, Any] | None:
+        """Next item, or None after ``timeout`` s."""
+        with self._cond:
+            if not self._items:
+                self._cond.wait(timeout=timeout)
+                if not self._items:
+                    return None
+            kind, payload, nbytes = self._items.popleft()
+            self._bytes -= nbytes
+            self._cond.notify_all()
+            return kind, payload
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    @property
+    def bytes(self) -> int:
+        """Bytes queued now."""
+        return self._bytes
+
+
+def _nbytes(frame: Any) -> int:
+    if isinstance(frame, Data):
+        return sum(s.raw.nbytes for s in frame.sections) + 64
+    return 64
+
+
+class _Base:
+    def __init__(self, queue: IngestQueue, host: str, port: int, *, hello_timeout: float,
+                 idle_timeout: float) -> None:
+        self.queue = queue
+        self.host, self.port = host, int(port)
+        self.hello_timeout = float(hello_timeout)
+        self.idle_timeout = float(idle_timeout)
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self.refused = 0
+        self.errors = 0
+        self.frames = 0
+
+    def notice(self, level: str, text: str) -> None:
+        self.queue.put('notice', Notice(level, text), 0)
+
+    def stop(self) -> None:
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout=2.0)
+
+
+class TcpReceiver(_Base):
+    """TCP server: one session per connection, one streaming session at a time.
+
+    A connection whose HELLO carries the id of the streaming session replaces that
+    session's connection (a reconnect). Any other second sender is refused with an ERROR
+    frame ``another sender is streaming ...`` and closed.
+
+    Parameters
+    ----------
+    queue : IngestQueue
+    host, port : str, int
+        Listening address (default 127.0.0.1; port 0 = any free port, see :attr:`port`).
+    hello_timeout : float
+        A connection must send HELLO within this, s.
+    idle_timeout : float
+        A session silent (no frame, not even KEEPALIVE) this long is closed, s.
+    """
+
+    def __init__(self, queue: IngestQueue, host: str = '127.0.0.1', port: int = 0, *,
+                 hello_timeout: float = 5.0, idle_timeout: float = 10.0) -> None:
+        super().__init__(queue, host, port, hello_timeout=hello_timeout, idle_timeout=idle_timeout)
+        self._srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self._srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            self._srv.bind((host, self.port))
+        except OSError as exc:
+            self._srv.close()
+            raise DaqError(f'tcp://{host}:{port}: cannot listen ({exc.strerror})') from None
+        self._srv.listen(8)
+        self._srv.settimeout(0.2)
+        self.port = self._srv.getsockname()[1]
+        self._lock = threading.Lock()
+        self._active: tuple[int, socket.socket, str] | None = None   # (session_id, conn, peer)
+        self.connections = 0
+
+    @property
+    def url(self) -> str:
+        return f'tcp://{self.host}:{self.port}'
+
+    def start(self) -> None:
+        t = threading.Thread(target=self._accept, name='daq-tcp-accept', daemon=True)
+        t.start()
+        self._threads.append(t)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._srv.close()
+        with self._lock:
+            if self._active is not None:
+                _close(self._active[1])
+        super().stop()
+
+    def _accept(self) -> None:
+        while not self._stop.is_set():
+            try:
+                conn, addr = self._srv.accept()
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            self.connections += 1
+            peer = f'tcp://{addr[0]}:{addr[1]}'
+            t = threading.Thread(target=self._serve, args=(conn, peer), name=f'daq-tcp-{addr[1]}',
+                                 daemon=True)
+            t.start()
+            self._threads = [x for x in self._threads if x.is_alive()] + [t]
+
+    def _serve(self, conn: socket.socket, peer: str) -> None:
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        conn.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        session: int | None = None
+        channels = None
+
+        def exact(n: int, at_boundary: bool) -> bytes:
+            buf = bytearray(n)
+            view = memoryview(buf)
+            got = 0
+            while got < n:
+                k = conn.recv_into(view[got:], n - got)
+                if k == 0:
+                    if at_boundary and not got:
+                        raise EOFError('')
+                    total = got + (0 if at_boundary else HEADER_SIZE)
+                    raise EOFError(f'truncated frame: connection closed after {total} bytes of the frame')
+                got += k
+            return bytes(buf)
+
+        try:
+            conn.settimeout(self.hello_timeout)
+            try:
+                first = read_frame(exact, None)
+            except TimeoutError:
+                self._refuse(conn, peer,
+                             f'sent nothing for {self.hello_timeout:g} s (no HELLO); connection closed')
+                return
+            if not isinstance(first, Hello):
+                raise DaqProtocolError(f'first frame is {type(first).__name__.upper()}, expected HELLO')
+            with self._lock:
+                act = self._active
+                if act is not None and act[0] != first.session_id:
+                    self.refused += 1
+                    msg = (f'refused: another sender is streaming (session {act[0]:#x} from {act[2]}); '
+                           'one session at a time')
+                    conn.sendall(encode_error(msg))
+                    self.notice('warn', f'{peer}: {msg}')
+                    _close(conn)
+                    return
+                if act is not None:          # reconnect of the streaming session: take over
+                    _close(act[1])
+                self._active = (first.session_id, conn, peer)
+            session, channels = first.session_id, first.channels
+            self.queue.put('hello', (first, peer), 64, stop=self._stop)
+            conn.settimeout(self.idle_timeout)
+            while not self._stop.is_set():
+                try:
+                    frame = read_frame(exact, channels)
+                except TimeoutError:
+                    self._refuse(conn, peer, f'session {session:#x} silent for {self.idle_timeout:g} s; '
+                                 'connection closed')
+                    self.queue.put('disconnect', session, 0)
+                    return
+                self.frames += 1
+                if isinstance(frame, Hello):
+                    if frame.session_id != session:
+                        raise DaqProtocolError(f'HELLO of session {frame.session_id:#x} inside session '
+                                               f'{session:#x}')
+                    channels = frame.channels
+                    self.queue.put('hello', (frame, peer), 64, stop=self._stop)
+                elif isinstance(frame, Data):
+                    if frame.session_id != session:
+                        raise DaqProtocolError(f'DATA of session {frame.session_id:#x} inside session '
+                                               f'{session:#x}')
+                    self.queue.put('data', frame, _nbytes(frame), stop=self._stop)   # blocks: back-pressure
+                elif isinstance(frame, Bye):
+                    self.queue.put('bye', frame, 0, stop=self._stop)
+                    session = None
+                    return
+                elif isinstance(frame, Keepalive):
+                    continue
+                else:
+                    raise DaqProtocolError('ERROR frames go from the receiver to the sender only')
+        except EOFError as exc:
+            if str(exc) and str(exc) != 'stopping':
+                self.errors += 1
+                self.notice('error', f'{peer}: {exc}')
+            elif session is not None and not self._stop.is_set():
+                self.notice('warn', f'{peer}: connection closed without BYE (session {session:#x}); '
+                            'waiting for a reconnect')
+        except DaqProtocolError as exc:
+            self.errors += 1
+            self._refuse(conn, peer, f'{exc}; connection closed', level='error')
+        except OSError as exc:
+            if not self._stop.is_set() and session is not None:
+                self.notice('warn', f'{peer}: connection lost ({exc.strerror or exc})')
+        finally:
+            with self._lock:
+                if self._active is not None and self._active[1] is conn:
+                    self._active = None
+                    if session is not None:
+                        self.queue.put('disconnect', session, 0)
+            _close(conn)
+
+    def _refuse(self, conn: socket.socket, peer: str, text: str, *, level: str = 'warn') -> None:
+        with contextlib.suppress(OSError):
+            conn.sendall(encode_error(text))
+        self.notice(level, f'{peer}: {text}')
+        _close(conn)
+
+
+def _close(conn: socket.socket) -> None:
+    with contextlib.suppress(OSError):
+        conn.shutdown(socket.SHUT_RDWR)
+    conn.close()
+
+
+class UdpReceiver(_Base):
+    """UDP socket: one datagram = one frame; one streaming session at a time.
+
+    Datagrams of an unknown session before its HELLO are counted (``before_hello``) and
+    dropped; senders repeat HELLO every ``hello_interval``. A session silent for
+    ``idle_timeout`` ends; then another session may start.
+    """
+
+    def __init__(self, queue: IngestQueue, host: str = '127.0.0.1', port: int = 0, *,
+                 hello_timeout: float = 5.0, idle_timeout: float = 10.0, rcvbuf: int = 8 << 20) -> None:
+        super().__init__(queue, host, port, hello_timeout=hello_timeout, idle_timeout=idle_timeout)
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
+        try:
+            self._sock.bind((host, self.port))
+        except OSError as exc:
+            self._sock.close()
+            raise DaqError(f'udp://{host}:{port}: cannot bind ({exc.strerror})') from None
+        self._sock.settimeout(0.2)
+        self.port = self._sock.getsockname()[1]
+        self.before_hello = 0
+        self.foreign = 0
+        self._session: int | None = None
+        self._channels = None
+        self._last = 0.0
+        self._last_error = 0.0
+        self._suppressed = 0
+
+    @property
+    def url(self) -> str:
+        return f'udp://{self.host}:{self.port}'
+
+    def start(self) -> None:
+        t = threading.Thread(target=self._run, name='daq-udp', daemon=True)
+        t.start()
+        self._threads.append(t)
+
+    def stop(self) -> None:
+        super().stop()
+        self._sock.close()
+
+    def _error(self, text: str) -> None:
+        now = time.monotonic()
+        self.errors += 1
+        if now - self._last_error >= 1.0:
+            more = f' (+{self._suppressed} more bad datagrams)' if self._suppressed else ''
+            self.notice('error', text + more)
+            self._last_error, self._suppressed = now, 0
+        else:
+            self._suppressed += 1
+
+    def _run(self) -> None:
+        buf = bytearray(1 << 16)
+        while not self._stop.is_set():
+            if self._session is not None and time.monotonic() - self._last > self.idle_timeout:
+                self.notice('warn',
+                            f'udp session {self._session:#x} silent for {self.idle_timeout:g} s; ended')
+                self.queue.put('disconnect', self._session, 0)
+                self._session, self._channels = None, None
+            try:
+                n, addr = self._sock.recvfrom_into(buf)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            peer = f'udp://{addr[0]}:{addr[1]}'
+            data = bytes(buf[:n])
+            try:
+                frame = decode_datagram(data, None if self._session is None else self._channels)
+            except DaqProtocolError as exc:
+                text = str(exc)
+                if text.startswith('DATA before HELLO'):
+                    self.before_hello += 1
+                    continue
+                self._error(f'{peer}: {exc}; datagram dropped')
+                continue
+            sid = frame.session_id
+            if self._session is not None and sid != self._session:
+                self.foreign += 1
+                if self.foreign == 1 or self.foreign % 1000 == 0:
+                    self.notice('warn', f'{peer}: refused: another sender is streaming (session '
+                                        f'{self._session:#x}); {self.foreign} datagram(s) of session '
+                                        f'{sid:#x} dropped')
+                continue
+            self._last = time.monotonic()
+            self.frames += 1
+            if isinstance(frame, Hello):
+                new = self._session is None
+                self._session, self._channels = sid, frame.channels
+                if new:
+                    self.queue.put('hello', (frame, peer), 64, stop=self._stop)
+                else:
+                    self.queue.put('hello', (frame, peer), 64, block=False)
+            elif isinstance(frame, Data):
+                if not self.queue.put('data', frame, _nbytes(frame), block=False):
+                    self._error(f'{peer}: ingest ring buffer full ({self.queue.max_bytes} bytes): '
+                                f'{self.queue.overflow_frames} frame(s), {self.queue.overflow_bytes} bytes '
+                                'dropped so far')
+            elif isinstance(frame, Bye):
+                self.queue.put('bye', frame, 0, stop=self._stop)
+                self._session, self._channels = None, None
