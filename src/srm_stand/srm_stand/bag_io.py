@@ -30,7 +30,7 @@ import numpy as np
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from srm_stand.errors import BagError
+from srm_stand.errors import BagError, DamagedBagError
 
 __all__ = [
     'FIRING_TOPIC',
@@ -40,7 +40,9 @@ __all__ = [
     'Block',
     'Channel',
     'FiringInfo',
+    'bag_origin_ns',
     'block_to_msg',
+    'decode_checked',
     'info_main',
     'interface_definitions',
     'iter_blocks',
@@ -342,8 +344,17 @@ def _exc_text(exc: BaseException) -> str:
 
 
 def open_reader(path: str | Path) -> Any:
-    """Open a rosbag2 directory (MCAP or SQLite3) with rosbags; one-line BagError otherwise."""
+    """Open a rosbag2 directory (MCAP or SQLite3) with rosbags; one-line BagError otherwise.
+
+    A bag that cannot be opened is diagnosed (:func:`srm_stand.integrity.diagnose_unopenable`):
+    a cut or damaged file raises :class:`~srm_stand.errors.DamagedBagError` naming the
+    damaged span and pointing at ``srm verify`` / ``srm record --recover``; a missing
+    ``metadata.yaml`` or an empty file is named with its fix. The summary of every MCAP
+    file is checked against its CRC, so the chunk index readers rely on is trustworthy.
+    """
     from rosbags.rosbag2 import Reader
+
+    from srm_stand.integrity import check_summary, diagnose_unopenable
 
     path = Path(path)
     if not path.exists():
@@ -352,7 +363,17 @@ def open_reader(path: str | Path) -> Any:
         reader = Reader(path)
         reader.open()
     except Exception as exc:  # rosbags raises several unrelated types for corrupt bags
+        try:
+            specific = diagnose_unopenable(path)
+        except OSError:
+            specific = None
+        if specific is not None:
+            raise specific from None
         raise BagError(f'{path}: cannot open bag ({_exc_text(exc)})') from None
+    for storage in getattr(getattr(reader, 'storage', None), 'storages', None) or []:
+        if hasattr(storage, 'chunks') and check_summary(Path(storage.path)) is not None:
+            reader.close()
+            raise diagnose_unopenable(path) or BagError(f'{path}: summary of {storage.path} damaged')
     return reader
 
 
@@ -368,8 +389,16 @@ def message_class(msgtype: str) -> Any:
 
 
 def iter_raw(reader: Any, topics: Iterable[str], *, start_ns: int | None = None,
-             stop_ns: int | None = None) -> Iterator[tuple[Any, int, bytes]]:
+             stop_ns: int | None = None,
+             on_damage: Callable[[Any], None] | None = None) -> Iterator[tuple[Any, int, bytes]]:
     """``(connection, log_ns, cdr)`` of the messages on ``topics``, in log-time order.
+
+    Every MCAP chunk is checked (record lengths, decompression, CRC32) before a message of
+    it is yielded (:func:`srm_stand.integrity.checked_messages`): damaged data raises
+    :class:`~srm_stand.errors.DamagedBagError` (one line: file, record-time span, byte
+    offsets, what to run), or, with ``on_damage``, is skipped and its
+    :class:`~srm_stand.integrity.DamagedSpan` passed to ``on_damage`` (``--skip-damaged``).
+    A SQLite3 storage that fails while being read raises DamagedBagError too.
 
     Use this instead of rosbags' ``Reader.messages()``: rosbags 0.11 matches the
     connections of ``metadata.yaml`` to those of the storage files on their QoS text too,
@@ -384,60 +413,137 @@ def iter_raw(reader: Any, topics: Iterable[str], *, start_ns: int | None = None,
         if conns:
             yield from reader.messages(conns, start=start_ns, stop=stop_ns)
         return
+    from srm_stand.integrity import checked_messages
+
+    bag = getattr(reader, 'path', '?')
+    origin = getattr(reader, 'start_time', None)
     streams = []
     for storage in storages:
         conns = [c for c in storage.connections if c.topic in wanted]
-        if conns:
-            streams.append(storage.messages(conns, start_ns, stop_ns))
+        if not conns:
+            continue
+        if hasattr(storage, 'chunks') and hasattr(storage, 'path'):
+            streams.append(checked_messages(storage, conns, start_ns, stop_ns, bag=bag, origin_ns=origin,
+                                            on_damage=on_damage))
+        else:
+            streams.append(_sqlite_checked(storage.messages(conns, start_ns, stop_ns), bag, storage))
+    if not streams:
+        return
     merged = streams[0] if len(streams) == 1 else heapq.merge(*streams, key=lambda m: m[1])
     for conn, log_ns, raw in merged:
         yield conn, log_ns, raw if isinstance(raw, bytes) else bytes(raw)
 
 
-def _iter_block_msgs(reader: Any, topics: Iterable[str]) -> Iterator[tuple[str, int, Block]]:
-    ts = typestore()
-    for conn, log_ns, raw in iter_raw(reader, topics):
+def _sqlite_checked(messages: Iterator[Any], bag: Any, storage: Any) -> Iterator[Any]:
+    import sqlite3
+
+    try:
+        yield from messages
+    except sqlite3.Error as exc:
+        from srm_stand.integrity import DamagedSpan, damage_message
+
+        path = Path(getattr(storage, 'path', bag))
+        span = DamagedSpan(str(path), 0, path.stat().st_size if path.exists() else 0,
+                           f'SQLite: {str(exc).splitlines()[0]}')
+        raise DamagedBagError(damage_message(bag, [span], None, skip_hint=False), path=bag,
+                              spans=(span,)) from None
+
+
+def decode_checked(raw: bytes, msgtype: str, *, bag: Any, topic: str, log_ns: int,
+                   origin_ns: int | None = None) -> Any:
+    """``typestore().deserialize_cdr`` that turns undecodable bytes into a DamagedBagError.
+
+    Only reachable for bags without chunk CRCs (foreign or old bags): a CRC-checked chunk
+    holds exactly the bytes that were written.
+    """
+    try:
+        return typestore().deserialize_cdr(raw, msgtype)
+    except Exception as exc:  # rosbags raises SerdeError, struct.error, OverflowError, ...
+        from srm_stand.integrity import span_text
+
+        raise DamagedBagError(
+            f'{bag}: message on {topic} at {span_text(log_ns, log_ns, origin_ns)} does not decode as '
+            f"{msgtype} ({type(exc).__name__}); 'srm verify {bag}' lists every damaged span, "
+            f"'srm record --recover {bag}' salvages the intact messages",
+            path=bag) from None
+
+
+def _iter_block_msgs(reader: Any, topics: Iterable[str], on_damage: Callable[[Any], None] | None = None,
+                     ) -> Iterator[tuple[str, int, Block]]:
+    bag = getattr(reader, 'path', '?')
+    origin = getattr(reader, 'start_time', None)
+    for conn, log_ns, raw in iter_raw(reader, topics, on_damage=on_damage):
         if normalize_type(conn.msgtype) == SAMPLE_BLOCK_TYPE:
-            yield conn.topic, log_ns, msg_to_block(ts.deserialize_cdr(raw, SAMPLE_BLOCK_TYPE))
+            msg = decode_checked(raw, SAMPLE_BLOCK_TYPE, bag=bag, topic=conn.topic, log_ns=log_ns,
+                                 origin_ns=origin)
+            yield conn.topic, log_ns, msg_to_block(msg)
 
 
 def iter_blocks(path: str | Path, *, topic: str = PRESSURE_BLOCK_TOPIC,
-                on_count: Callable[[int], None] | None = None) -> Iterator[Block]:
+                on_count: Callable[[int], None] | None = None,
+                damaged: list[Any] | None = None) -> Iterator[Block]:
     """The SampleBlocks of one topic of a bag, in log-time order, one at a time (flat memory).
 
     ``on_count`` is called once, before the first block, with the number of such messages
     the bag's index announces (for a progress bar).
+
+    Damaged data raises :class:`~srm_stand.errors.DamagedBagError`, unless ``damaged`` is a
+    list (``--skip-damaged``): then each damaged chunk is skipped, its
+    :class:`~srm_stand.integrity.DamagedSpan` appended to ``damaged``, and the stream
+    simply continues after it — the next block's ``first_index`` jumps, which is a gap
+    (the analysis restarts its window there).
     """
     reader = open_reader(path)
     try:
         if on_count is not None:
             on_count(sum(int(c.msgcount or 0) for c in reader.connections
                          if c.topic == topic and normalize_type(c.msgtype) == SAMPLE_BLOCK_TYPE))
-        for _topic, _, block in _iter_block_msgs(reader, [topic]):
+        on_damage = None if damaged is None else damaged.append
+        for _topic, _, block in _iter_block_msgs(reader, [topic], on_damage):
             yield block
     finally:
         reader.close()
 
 
-def read_channels(path: str | Path, *, topics: Sequence[str] = (PRESSURE_BLOCK_TOPIC, THRUST_BLOCK_TOPIC)
-                  ) -> dict[str, Channel]:
+def bag_origin_ns(path: str | Path) -> int | None:
+    """Log time of a bag's first message, ns (the origin of record time), None if unknown."""
+    try:
+        reader = open_reader(path)
+    except BagError:
+        return None
+    try:
+        return int(reader.start_time) if reader.message_count else None
+    finally:
+        reader.close()
+
+
+def read_channels(path: str | Path, *, topics: Sequence[str] = (PRESSURE_BLOCK_TOPIC, THRUST_BLOCK_TOPIC),
+                  damaged: list[Any] | None = None) -> dict[str, Channel]:
     """Every SampleBlock channel of a bag, concatenated, keyed by sensor id.
 
     Blocks are ordered by first_index; duplicated or overlapping blocks are dropped; a gap
     is filled with NaN and listed in :attr:`Channel.gaps`.
+
+    ``damaged``: as in :func:`iter_blocks` (None: damaged data raises DamagedBagError; a
+    list: damaged chunks are skipped, their spans appended, and they become NaN gaps).
 
     Raises
     ------
     BagError
         The bag cannot be read, or holds no SampleBlock on ``topics``, or a channel changes
         sample rate or unit mid-record.
+    DamagedBagError
+        The bag's bytes are damaged (without ``damaged``).
     """
     path = Path(path)
     reader = open_reader(path)
     per_sensor: dict[str, list[Block]] = {}
+    on_damage = None if damaged is None else damaged.append
     try:
-        for _topic, _, block in _iter_block_msgs(reader, topics):
+        for _topic, _, block in _iter_block_msgs(reader, topics, on_damage):
             per_sensor.setdefault(block.sensor_id, []).append(block)
+    except BagError:
+        raise
     except Exception as exc:
         raise BagError(f'{path}: cannot read messages ({_exc_text(exc)})') from None
     finally:
@@ -472,14 +578,17 @@ def _concatenate(path: Path, blocks: list[Block]) -> Channel:
                    samples=np.concatenate(pieces), first_index=first.first_index, gaps=gaps)
 
 
-def read_firing_info(path: str | Path) -> FiringInfo | None:
-    """The bag's ``/stand/firing`` message, or None if it has none."""
+def read_firing_info(path: str | Path, *, skip_damaged: bool = False) -> FiringInfo | None:
+    """The bag's ``/stand/firing`` message, or None if it has none (or, with
+    ``skip_damaged``, if the chunk holding it is damaged)."""
     reader = open_reader(path)
     try:
-        for conn, _, raw in iter_raw(reader, [FIRING_TOPIC]):
+        on_damage = (lambda span: None) if skip_damaged else None
+        for conn, log_ns, raw in iter_raw(reader, [FIRING_TOPIC], on_damage=on_damage):
             if normalize_type(conn.msgtype) != FIRING_INFO_TYPE:
                 continue
-            m = typestore().deserialize_cdr(raw, FIRING_INFO_TYPE)
+            m = decode_checked(raw, FIRING_INFO_TYPE, bag=path, topic=conn.topic, log_ns=log_ns,
+                               origin_ns=getattr(reader, 'start_time', None))
             return FiringInfo(motor=m.motor, propellant=m.propellant,
                               grain_temperature=float(m.grain_temperature), scenario=m.scenario,
                               description=m.description, definition_yaml=m.definition_yaml)

@@ -20,13 +20,15 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'generate': ('srm_stand.synthetic_cli:main', 'generate synthetic SPRM-01 firings as bags'),
     'import': ('srm_stand.daq_import:main', 'convert CSV/TSV, TDMS or bags into a canonical bag'),
     'play': ('srm_stand.replay_node:main', 'run the replay node alone'),
-    'record': ('srm_stand.recorder_node:main', 'run the recorder node alone'),
+    'record': ('srm_stand.integrity:record_main', 'run the recorder node alone; --recover repairs bags'),
     'info': ('srm_stand.bag_io:info_main', 'print the topics, types and counts of a bag'),
+    'verify': ('srm_stand.integrity:verify_main', 'check every chunk, CRC and message of bags (0 = intact)'),
     'analyze': ('srm_analysis.cli:analyze_main', 'instability analysis of bags, offline'),
     'response': ('srm_analysis.response_cli:main', 'QSHOD pressure-coupled response'),
     'fly': ('srm_flight.cli:main', 'pitch-plane trajectory from a thrust source'),
     'bridge': ('srm_stand.foxglove_bridge_node:main', 'serve the live topics to the Foxglove app'),
     'report': ('srm_analysis.report:main', 'HTML report (figures, CSV) of recorded runs or bags'),
+    'campaign': ('srm_analysis.campaign:main', 'compare many firings: table, temperature sensitivity, page'),
 }
 
 

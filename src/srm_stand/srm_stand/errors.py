@@ -8,6 +8,7 @@ from __future__ import annotations
 __all__ = [
     'BagError',
     'BridgeError',
+    'DamagedBagError',
     'DaqError',
     'DaqImportError',
     'DaqProtocolError',
@@ -43,6 +44,20 @@ class DaqError(SrmStandError, ValueError):
 
 class DaqProtocolError(DaqError):
     """Bytes received from a DAQ stream break the srm-daq framing (docs/daq-protocol.md)."""
+
+
+class DamagedBagError(BagError):
+    """A bag's bytes are damaged (CRC mismatch, cut, unreadable record, undecodable message).
+
+    The message names the file, the damaged record-time span and byte offsets, and the fix
+    (``srm verify``, ``srm record --recover``, ``--skip-damaged``). ``path`` is the bag and
+    ``spans`` the :class:`srm_stand.integrity.DamagedSpan` objects found so far.
+    """
+
+    def __init__(self, message: str, *, path: object = None, spans: tuple = ()) -> None:
+        super().__init__(message)
+        self.path = path
+        self.spans = tuple(spans)
 
 
 class DaqImportError(SrmStandError, ValueError):

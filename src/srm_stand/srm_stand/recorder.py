@@ -28,7 +28,6 @@ import fcntl
 import functools
 import os
 import re
-import struct
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -593,13 +592,41 @@ class BagRecorder:
 
 @dataclass(slots=True)
 class RecoveryReport:
-    """What :func:`recover_bag` did."""
+    """What :func:`recover_bag` did.
+
+    ``kept``/``lost`` are messages per topic (lost: what ``metadata.yaml`` or the damaged
+    chunks announced and could not be salvaged); ``spans`` the damaged ranges
+    (:class:`srm_stand.integrity.DamagedSpan`), ``backups`` the ``.orig`` files kept.
+    """
 
     path: Path
-    repaired: list[str] = field(default_factory=list)   # files rewritten from their chunks
-    intact: list[str] = field(default_factory=list)     # files that were already complete
+    repaired: list[str] = field(default_factory=list)   # files rewritten from their intact records
+    intact: list[str] = field(default_factory=list)     # files that were already intact
     message_count: int = 0
-    dropped_bytes: int = 0                              # incomplete tail that was discarded
+    dropped_bytes: int = 0                              # damaged or incomplete bytes discarded
+    kept: dict[str, int] = field(default_factory=dict)
+    lost: dict[str, int] = field(default_factory=dict)
+    spans: list[Any] = field(default_factory=list)
+    backups: list[str] = field(default_factory=list)
+    origin_ns: int | None = None
+
+    def text(self) -> str:
+        """Human summary: per topic kept/lost with the damaged record-time spans."""
+        from srm_stand.integrity import span_text
+
+        repaired = ', '.join(self.repaired) or 'none'
+        lines = [f'{self.path}: {self.message_count} messages; repaired {repaired}; '
+                 f'intact {", ".join(self.intact) or "none"}; dropped {self.dropped_bytes} damaged bytes']
+        for topic in sorted(set(self.kept) | set(self.lost)):
+            lost = self.lost.get(topic, 0)
+            lines.append(f'  {topic:<32} kept {self.kept.get(topic, 0):>8}   lost {lost:>6}')
+        for span in self.spans:
+            lines.append(f'  lost: {span.describe(self.origin_ns)}')
+        if not self.spans and self.repaired:
+            lines.append(f'  lost: nothing ({span_text(None, None, None)} intact)')
+        for b in self.backups:
+            lines.append(f'  original kept as {b}')
+        return '\n'.join(lines)
 
 
 def _check_not_recording(path: Path) -> None:
@@ -609,92 +636,6 @@ def _check_not_recording(path: Path) -> None:
         except BlockingIOError:
             raise RecorderError(f'{path}: still being recorded (stop the recorder first)') from None
         fcntl.flock(f.fileno(), fcntl.LOCK_UN)
-
-
-def _is_complete(path: Path) -> bool:
-    from mcap.reader import make_reader
-
-    with path.open('rb') as f:
-        try:
-            f.seek(-8, os.SEEK_END)
-            if f.read(8) != b'\x89MCAP0\r\n':
-                return False
-            f.seek(0)
-            return make_reader(f).get_summary() is not None
-        except Exception:
-            return False
-
-
-def _salvage(path: Path, info_for: Any) -> tuple[int, int]:
-    """Rewrite ``path`` from its complete chunks; returns (messages kept, bytes dropped)."""
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Chunk, Message, Schema
-    from mcap.stream_reader import StreamReader, breakup_chunk
-    from mcap.writer import CompressionType, Writer
-
-    tmp = path.with_name(path.name + '.recovering')
-    tmp.unlink(missing_ok=True)
-    size = path.stat().st_size
-    kept = 0
-    end_offset = 0
-    sink = _Sink(tmp, lock=False)
-    writer: Any = None
-    schema_map: dict[int, int] = {}
-    channel_map: dict[int, int] = {}
-    try:
-        with path.open('rb') as f:
-            reader = StreamReader(f, emit_chunks=True, validate_crcs=False)
-            records = reader.records
-            while True:
-                try:
-                    record = next(records)
-                except StopIteration:
-                    break
-                except (McapError, EOFError, ValueError, OSError, RuntimeError, struct.error):
-                    break
-                inner: list[Any]
-                if isinstance(record, Chunk):
-                    try:
-                        inner = breakup_chunk(record, validate_crc=True)
-                    except Exception:
-                        break
-                    if writer is None:
-                        writer = Writer(sink, compression=CompressionType.ZSTD if record.compression == 'zstd'
-                                        else CompressionType.NONE)
-                        writer.start(profile='ros2', library='srm_stand.recorder (recovered)')
-                else:
-                    inner = [record]
-                if writer is None:
-                    if isinstance(record, (Schema, Channel, Message)):
-                        writer = Writer(sink, compression=CompressionType.NONE)
-                        writer.start(profile='ros2', library='srm_stand.recorder (recovered)')
-                    else:
-                        end_offset = f.tell()
-                        continue
-                for rec in inner:
-                    if isinstance(rec, Schema) and rec.id not in schema_map:
-                        schema_map[rec.id] = writer.register_schema(rec.name, rec.encoding, rec.data)
-                    elif isinstance(rec, Channel) and rec.id not in channel_map:
-                        channel_map[rec.id] = writer.register_channel(
-                            rec.topic, rec.message_encoding, schema_map.get(rec.schema_id, 0), rec.metadata)
-                    elif isinstance(rec, Message) and rec.channel_id in channel_map:
-                        writer.add_message(channel_map[rec.channel_id], rec.log_time, rec.data,
-                                           rec.publish_time, rec.sequence)
-                        kept += 1
-                end_offset = f.tell()
-        if writer is None:
-            writer = Writer(sink, compression=CompressionType.NONE)
-            writer.start(profile='ros2', library='srm_stand.recorder (recovered)')
-        writer.add_metadata('rosbag2', {'serialized_metadata': _dump_yaml(info_for).strip()})
-        writer.finish()
-        sink.fsync()
-    except BaseException:
-        sink.close()
-        tmp.unlink(missing_ok=True)
-        raise
-    sink.close()
-    tmp.replace(path)
-    return kept, max(0, size - end_offset)
 
 
 def _file_summary(path: Path) -> tuple[_FileStats, list[tuple[str, str, str, dict[str, Any], int]]]:
@@ -730,45 +671,61 @@ def _mcap_files(path: Path, listed: Sequence[str]) -> list[Path]:
     return sorted((path / n for n in names if (path / n).is_file()), key=key)
 
 
-def recover_bag(path: str | Path) -> RecoveryReport:
-    """Make a killed recording readable: repair its MCAP files and rebuild ``metadata.yaml``.
+def recover_bag(path: str | Path, *, backup: bool = True) -> RecoveryReport:
+    """Make a killed or damaged recording readable; never loses an intact message.
 
-    Each ``.mcap`` file without a valid footer and summary is rewritten from its complete
-    chunks (an incomplete last chunk is dropped; a file that never got a chunk becomes an
-    empty, valid MCAP). ``metadata.yaml`` is then rebuilt from the files' summaries,
-    keeping topics the old one listed. Running it on an intact bag changes nothing but
-    ``metadata.yaml``'s counts, which it recomputes.
+    Each ``.mcap`` file that :func:`srm_stand.integrity.verify_mcap_file` does not find
+    intact is rewritten by :func:`srm_stand.integrity.salvage_file`: every message of a
+    CRC-checked chunk and every whole message before a cut inside a truncated chunk is
+    kept; a new file is written beside the old one and renamed over it (atomic), the
+    original kept as ``NAME.mcap.orig`` unless ``backup`` is False. ``metadata.yaml`` is
+    then rebuilt from the files' summaries, keeping topics the old one listed. Running it
+    on an intact bag rewrites no file, only ``metadata.yaml``'s counts.
 
     Raises
     ------
     RecorderError
-        ``path`` is not a directory or holds no ``.mcap`` file.
+        ``path`` is not a directory, holds no ``.mcap`` file, is still being recorded, or
+        a backup from an earlier recovery is in the way.
     """
+    from srm_stand.integrity import salvage_file, verify_mcap_file
+
     path = Path(path)
+    if path.is_file() and path.suffix == '.mcap':
+        path = path.parent
     if not path.is_dir():
         raise RecorderError(f'{path}: not a bag directory')
     old: dict[str, Any] = {}
     meta_path = path / 'metadata.yaml'
     if meta_path.is_file():
-        with contextlib.suppress(yaml.YAMLError, OSError):
+        with contextlib.suppress(yaml.YAMLError, OSError, AttributeError):
             old = (yaml.safe_load(meta_path.read_text()) or {}).get('rosbag2_bagfile_information', {}) or {}
+    if not isinstance(old, dict):
+        old = {}
     files = _mcap_files(path, old.get('relative_file_paths', []) or [])
     if not files:
-        raise RecorderError(f'{path}: no .mcap file to recover')
+        hint = (' (SQLite3 bags cannot be recovered here: srm verify checks them)'
+                if any(path.glob('*.db3')) else '')
+        raise RecorderError(f'{path}: no .mcap file to recover{hint}')
     for file in files:
         _check_not_recording(file)
     report = RecoveryReport(path=path)
     old_info = dict(old) if old else {'version': _ROSBAG2_VERSION, 'storage_identifier': 'mcap'}
     for file in files:
-        if _is_complete(file):
+        check = verify_mcap_file(file, decode=False)
+        if not check.spans:
             report.intact.append(file.name)
             continue
-        _, dropped = _salvage(file, old_info)
+        salvage = salvage_file(file, old_info, backup=backup)
         report.repaired.append(file.name)
-        report.dropped_bytes += dropped
+        report.dropped_bytes += salvage.dropped_bytes
+        report.spans.extend(salvage.spans)
+        if salvage.backup:
+            report.backups.append(salvage.backup)
     topics: dict[str, TopicStats] = {}
+    announced: dict[str, int] = {}
     for entry in old.get('topics_with_message_count', []) or []:
-        tm = entry.get('topic_metadata', {})
+        tm = (entry or {}).get('topic_metadata', {}) or {}
         if 'name' in tm:
             qos = tm.get('offered_qos_profiles') or []
             if isinstance(qos, str):
@@ -776,6 +733,8 @@ def recover_bag(path: str | Path) -> RecoveryReport:
             topics[tm['name']] = TopicStats(
                 name=tm['name'], msgtype=tm.get('type', ''), definition='',
                 type_hash=tm.get('type_description_hash', ''), offered_qos_profiles=qos)
+            if isinstance(entry.get('message_count'), int):
+                announced[tm['name']] = entry['message_count']
     file_stats: list[_FileStats] = []
     for file in files:
         stats, channels = _file_summary(file)
@@ -786,6 +745,11 @@ def recover_bag(path: str | Path) -> RecoveryReport:
             t.offered_qos_profiles = qos    # must match the channel exactly (rosbags compares)
             t.message_count += count
     report.message_count = sum(f.message_count for f in file_stats)
+    report.kept = {t.name: t.message_count for t in topics.values()}
+    report.lost = {name: n - report.kept.get(name, 0) for name, n in announced.items()
+                   if n > report.kept.get(name, 0)}
+    starts = [f.start_ns for f in file_stats if f.message_count]
+    report.origin_ns = min(starts) if starts else None
     compression = (old.get('custom_data') or {}).get('srm_stand.chunk_compression', 'none')
     _write_metadata_file(path, _bag_information(files=file_stats, topics=topics.values(),
                                                 compression=compression))

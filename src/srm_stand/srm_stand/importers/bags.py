@@ -9,6 +9,7 @@ FiringInfo in the source is carried over.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -62,6 +63,12 @@ class _Source:
                 self.reader.open()
                 self.store = bag_io.typestore()
         except Exception as exc:  # rosbags raises several unrelated types for bad bags
+            from srm_stand.integrity import diagnose_unopenable
+
+            with contextlib.suppress(OSError):
+                specific = diagnose_unopenable(path)
+                if specific is not None:
+                    raise DaqImportError(str(specific)) from None
             hint = ' (a killed recording? run: srm record --recover DIR)' if 'end magic' in str(exc) else ''
             raise DaqImportError(f'{path}: cannot open bag ({bag_io._exc_text(exc)}){hint}') from None
 
@@ -239,6 +246,8 @@ def read_bag(path: Path, options: ImportOptions) -> tuple[list[Channel], FiringI
         firing = _firing(src)
     except DaqImportError:
         raise
+    except BagError as exc:  # damaged data (DamagedBagError): its own line names span and fix
+        raise DaqImportError(str(exc)) from None
     except Exception as exc:  # a message that does not deserialize
         raise DaqImportError(f'{path}: cannot read messages ({bag_io._exc_text(exc)})') from None
     finally:
