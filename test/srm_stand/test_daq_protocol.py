@@ -29,20 +29,21 @@ from srm_stand.daq.protocol import (
 from srm_stand.errors import DaqProtocolError
 
 DOC = Path(__file__).resolve().parents[2] / 'docs' / 'daq-protocol.md'
-CHANS = (ChannelSpec('p_head', 'pressure', 'Pa', 20000.0, dtype='int16', scale=305.17578125,
-                     frame_id='head_end'),
-         ChannelSpec('p_aft', 'pressure', 'Pa', 20000.0, dtype='int32', scale=0.5, offset=101325.0),
-         ChannelSpec('thrust', 'force', 'N', 5000.0, dtype='float32'),
-         ChannelSpec('acc_x', 'acceleration', 'm/s^2', 50000.0, dtype='float64', scale=9.80665))
+CHANS = (
+    ChannelSpec('p_head', 'pressure', 'Pa', 20000.0, dtype='int16', scale=305.17578125, frame_id='head_end'),
+    ChannelSpec('p_aft', 'pressure', 'Pa', 20000.0, dtype='int32', scale=0.5, offset=101325.0),
+    ChannelSpec('thrust', 'force', 'N', 5000.0, dtype='float32'),
+    ChannelSpec('acc_x', 'acceleration', 'm/s^2', 50000.0, dtype='float64', scale=9.80665),
+)
 
 
 def _hexdump(b: bytes) -> str:
-    return '\n'.join(f'{o:04x}  ' + ' '.join(f'{x:02x}' for x in b[o:o + 16]) for o in range(0, len(b), 16))
+    return '\n'.join(f'{o:04x}  ' + ' '.join(f'{x:02x}' for x in b[o : o + 16]) for o in range(0, len(b), 16))
 
 
 def _doc_blocks() -> list[str]:
     text = DOC.read_text()
-    section = text[text.index('## Example frames'):]
+    section = text[text.index('## Example frames') :]
     return [m.strip() for m in re.findall(r'```\n(0000.*?)```', section, flags=re.DOTALL)]
 
 
@@ -55,24 +56,41 @@ def test_documented_example_frames_are_what_the_encoder_writes() -> None:
     assert f'({len(hello)} bytes)' in DOC.read_text() and f'({len(data)} bytes)' in DOC.read_text()
     frame = decode_datagram(data, ch)
     assert isinstance(frame, Data)
-    np.testing.assert_allclose(ch[0].to_si(frame.sections[0].raw),
-                               np.array([1.00006, 1.00098, 0.99945, 1.00403]) * 1e6, rtol=5e-6)
+    np.testing.assert_allclose(
+        ch[0].to_si(frame.sections[0].raw), np.array([1.00006, 1.00098, 0.99945, 1.00403]) * 1e6, rtol=5e-6
+    )
 
 
 def test_round_trip_every_dtype_scale_offset_and_timestamp() -> None:
     rng = np.random.default_rng(3)
-    hello = Hello(session_id=0xDEADBEEF, sequence=0, channels=CHANS, motor='sprm01', propellant='dbp01',
-                  grain_temperature=233.0, scenario='T1', description='d', definition_yaml='a: 1\n',
-                  t0_ns=123)
+    hello = Hello(
+        session_id=0xDEADBEEF,
+        sequence=0,
+        channels=CHANS,
+        motor='sprm01',
+        propellant='dbp01',
+        grain_temperature=233.0,
+        scenario='T1',
+        description='d',
+        definition_yaml='a: 1\n',
+        t0_ns=123,
+    )
     dec = FrameDecoder()
-    raws = [rng.integers(-30000, 30000, 100).astype(np.int16), rng.integers(-2**31, 2**31 - 1, 100),
-            rng.normal(size=25).astype(np.float32), rng.normal(size=250)]
+    raws = [
+        rng.integers(-30000, 30000, 100).astype(np.int16),
+        rng.integers(-(2**31), 2**31 - 1, 100),
+        rng.normal(size=25).astype(np.float32),
+        rng.normal(size=250),
+    ]
     sections = [Section(k, 1000 * k, r, NO_TIME if k % 2 else 10**18 + k) for k, r in enumerate(raws)]
-    stream = encode_hello(hello) + encode_data(hello.session_id, 1, sections, CHANS) + encode_bye(
-        hello.session_id, 2, [100, 1100, 2025, 3250])
+    stream = (
+        encode_hello(hello)
+        + encode_data(hello.session_id, 1, sections, CHANS)
+        + encode_bye(hello.session_id, 2, [100, 1100, 2025, 3250])
+    )
     frames = []
-    for k in range(0, len(stream), 7):      # arbitrary TCP segmentation
-        frames.extend(dec.feed(stream[k:k + 7]))
+    for k in range(0, len(stream), 7):  # arbitrary TCP segmentation
+        frames.extend(dec.feed(stream[k : k + 7]))
     dec.check_partial()
     got_hello, got_data, got_bye = frames
     assert got_hello == hello
@@ -93,18 +111,26 @@ def _refix_crc(frame: bytearray) -> bytes:
     return bytes(frame)
 
 
-@pytest.mark.parametrize(('mutate', 'message'), [
-    (lambda f: b'GARBAGE!' * 8, r"not an srm-daq stream: magic b'GARB'"),
-    (lambda f: f[:4] + bytes([2]) + f[5:], r'unsupported protocol version 2 \(this receiver speaks 1\)'),
-    (lambda f: f[:5] + bytes([9]) + f[6:], r'unknown frame kind 9'),
-    (lambda f: f[:-3], r'truncated DATA frame: 45 of 48 payload bytes'),
-    (lambda f: f[:20], r'truncated frame: 20 bytes, the header alone has 32'),
-    (lambda f: f[:-1] + bytes([f[-1] ^ 0xFF]), r'DATA frame sequence 1: CRC mismatch'),
-    (lambda f: f[:8] + struct.pack('<I', MAX_PAYLOAD + 1) + f[12:], r'absurd payload size 16777217 bytes'),
-    (lambda f: _refix_crc(bytearray(f[:40] + struct.pack('<I', 10**6) + f[44:])),
-     r"channel 'p_head': absurd sample count 1000000"),
-    (lambda f: _refix_crc(bytearray(f[:32] + struct.pack('<H', 3) + f[34:])), r'absurd section count 3'),
-])
+@pytest.mark.parametrize(
+    ('mutate', 'message'),
+    [
+        (lambda f: b'GARBAGE!' * 8, r"not an srm-daq stream: magic b'GARB'"),
+        (lambda f: f[:4] + bytes([2]) + f[5:], r'unsupported protocol version 2 \(this receiver speaks 1\)'),
+        (lambda f: f[:5] + bytes([9]) + f[6:], r'unknown frame kind 9'),
+        (lambda f: f[:-3], r'truncated DATA frame: 45 of 48 payload bytes'),
+        (lambda f: f[:20], r'truncated frame: 20 bytes, the header alone has 32'),
+        (lambda f: f[:-1] + bytes([f[-1] ^ 0xFF]), r'DATA frame sequence 1: CRC mismatch'),
+        (
+            lambda f: f[:8] + struct.pack('<I', MAX_PAYLOAD + 1) + f[12:],
+            r'absurd payload size 16777217 bytes',
+        ),
+        (
+            lambda f: _refix_crc(bytearray(f[:40] + struct.pack('<I', 10**6) + f[44:])),
+            r"channel 'p_head': absurd sample count 1000000",
+        ),
+        (lambda f: _refix_crc(bytearray(f[:32] + struct.pack('<H', 3) + f[34:])), r'absurd section count 3'),
+    ],
+)
 def test_bad_datagrams_give_one_line(mutate, message) -> None:
     with pytest.raises(DaqProtocolError, match=message) as err:
         decode_datagram(mutate(_data_frame()), (CHANS[0],))
@@ -124,7 +150,7 @@ def test_data_before_hello_and_absurd_hello() -> None:
     # A HELLO whose rate was damaged on the wire (CRC recomputed): refused by the decoder too.
     frame = bytearray(encode_hello(Hello(1, 0, (CHANS[2],))))
     pos = frame.index(struct.pack('<d', 5000.0))
-    frame[pos:pos + 8] = struct.pack('<d', float('inf'))
+    frame[pos : pos + 8] = struct.pack('<d', float('inf'))
     with pytest.raises(DaqProtocolError, match=r"channel 'thrust': absurd sample rate inf"):
         decode_datagram(_refix_crc(frame), None)
     frame = bytearray(encode_hello(Hello(1, 0, (CHANS[2],))))
@@ -143,7 +169,7 @@ def test_stream_truncated_at_end_and_read_frame() -> None:
     pos = [0]
 
     def exact(n: int, _boundary: bool) -> bytes:
-        out = bytes(buf[pos[0]:pos[0] + n])
+        out = bytes(buf[pos[0] : pos[0] + n])
         pos[0] += n
         return out
 

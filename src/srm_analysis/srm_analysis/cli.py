@@ -86,15 +86,19 @@ class _Chunk:
         self.stamp_ns, self.samples = stamp_ns, samples
 
 
-def iter_pressure_blocks(path: str | Path, *, on_count: Callable[[int], None] | None = None) -> Iterator[Any]:
+def iter_pressure_blocks(path: str | Path, *, on_count: Callable[[int], None] | None = None,
+                         damaged: list[Any] | None = None) -> Iterator[Any]:
     """SampleBlocks of ``/stand/pressure/block`` in log-time order (``srm_stand.bag_io.Block``).
 
     ``on_count`` is called once with the number of such messages the bag's index announces
-    (for a progress bar) before the first block.
+    (for a progress bar) before the first block. Damaged data raises
+    ``srm_stand.errors.DamagedBagError``; with a ``damaged`` list (``--skip-damaged``) each
+    damaged chunk is skipped and its span appended: the stream continues with a jump in
+    ``first_index``, a gap at which the analysis restarts its window.
     """
     from srm_stand.bag_io import PRESSURE_BLOCK_TOPIC, iter_blocks
 
-    return iter_blocks(path, topic=PRESSURE_BLOCK_TOPIC, on_count=on_count)
+    return iter_blocks(path, topic=PRESSURE_BLOCK_TOPIC, on_count=on_count, damaged=damaged)
 
 
 def _coalesce(
@@ -160,6 +164,7 @@ def analyze_bag(
     grain_temperature: float = math.nan,
     chunk: float | None = None,
     progress: bool = False,
+    skip_damaged: bool = False,
 ) -> dict[str, Any]:
     """Summary of the analysis of one bag (see :meth:`Analyzer.summary`), plus notes and firing.
 
@@ -176,7 +181,8 @@ def analyze_bag(
     from srm_stand.bag_io import read_firing_info
 
     cfg = config or AnalysisConfig()
-    firing = read_firing_info(path)
+    firing = read_firing_info(path, skip_damaged=skip_damaged)
+    damaged: list[Any] | None = [] if skip_damaged else None  # damaged spans skipped (gaps)
     motor = motor or (firing.motor if firing else '')
     propellant = propellant or (firing.propellant if firing else '')
     if not math.isfinite(grain_temperature) and firing is not None:
@@ -208,7 +214,7 @@ def analyze_bag(
                 bar.update(1)
             yield b
 
-    blocks = counted(iter_pressure_blocks(path, on_count=start_bar))
+    blocks = counted(iter_pressure_blocks(path, on_count=start_bar, damaged=damaged))
     seconds = 64 * cfg.hop if chunk is None else chunk  # None: hops, converted per rate below
     if seconds > 0:
         blocks = _coalesce(
@@ -241,6 +247,11 @@ def analyze_bag(
     )
     summary['notes'] = notes + notes2
     summary['notices'] = notices[:200]
+    if damaged:
+        from srm_stand.bag_io import bag_origin_ns
+
+        origin = bag_origin_ns(path)
+        summary['damaged'] = [s.as_dict(origin) for s in damaged]
     return summary
 
 
@@ -278,6 +289,11 @@ def _text(summary: dict[str, Any]) -> str:
         }
         if issues:
             lines.append(f'  input issues: {issues}')
+    for d in summary.get('damaged') or []:
+        a = 'start' if d['start_s'] is None else f'{d["start_s"]:.3f}'
+        b = 'end' if d['end_s'] is None else f'{d["end_s"]:.3f}'
+        lines.append(f'DAMAGED, skipped (a gap): record time {a}-{b} s, '
+                     f'bytes {d["offset"]}-{d["end_offset"]} of {Path(d["file"]).name} ({d["reason"]})')
     return '\n'.join(lines)
 
 
@@ -421,6 +437,11 @@ def analyze_main(argv: Sequence[str] | None = None) -> int:
         default=None,
         help='merge contiguous blocks up to this, s (default: 64 hops; 0: off)',
     )
+    parser.add_argument(
+        '--skip-damaged',
+        action='store_true',
+        help='analyse around damaged chunks (each is a gap, listed in the summary) instead of stopping',
+    )
     args = parser.parse_args(argv)
     show = not args.quiet and sys.stderr.isatty()
     try:
@@ -452,6 +473,7 @@ def analyze_main(argv: Sequence[str] | None = None) -> int:
                 else _convert('grain_temperature', params.get('grain_temperature', math.nan), float)
             ),
             'chunk': args.chunk,
+            'skip_damaged': args.skip_damaged,
         }
         bags = expand_bags(args.bags)
         single = len(args.bags) == 1 and bags == args.bags  # one bag named directly: its own format

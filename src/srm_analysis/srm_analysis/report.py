@@ -123,6 +123,7 @@ class RunData:
     # the analysis defaults until a recorded/offline analysis sets the run's own
     thresholds: tuple[float, float] = (_DEFAULTS.perturbed_threshold, _DEFAULTS.unstable_threshold)
     smoothing_sigma: float = _DEFAULTS.smoothing_sigma
+    damaged: list[tuple[float, float]] = field(default_factory=list)  # skipped damaged spans, record time s
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -171,22 +172,27 @@ def _fields(msg: Any, names: Sequence[str]) -> dict[str, Any]:
     return {n: getattr(msg, n) for n in names}
 
 
-def load_run(path: str | Path) -> RunData:
+def load_run(path: str | Path, *, skip_damaged: bool = False) -> RunData:
     """Read one run: sample channels, firing info and every analysis/flight topic present.
+
+    Damaged data (``srm_stand.errors.DamagedBagError``) is a ReportError naming the span,
+    unless ``skip_damaged``: then damaged chunks are skipped (NaN gaps in the channels),
+    listed in the notes and shaded in the pressure figure (:attr:`RunData.damaged`).
 
     Raises
     ------
     ReportError
-        Not a readable bag, or no pressure SampleBlock in it.
+        Not a readable bag, damaged (without ``skip_damaged``), or no pressure SampleBlock in it.
     """
     from srm_stand.bag_io import iter_raw, open_reader, read_channels, read_firing_info, typestore
-    from srm_stand.errors import BagError
+    from srm_stand.errors import BagError, DamagedBagError
 
     path = Path(path)
     run = RunData(path=path)
+    damaged: list[Any] | None = [] if skip_damaged else None
     try:
-        run.channels = read_channels(path)
-        run.firing = read_firing_info(path)
+        run.channels = read_channels(path, damaged=damaged)
+        run.firing = read_firing_info(path, skip_damaged=skip_damaged)
         reader = open_reader(path)
     except BagError as exc:
         raise ReportError(str(exc)) from None
@@ -208,7 +214,7 @@ def load_run(path: str | Path) -> RunData:
     sensor = run.pressure_sensor()
     try:
         run.topics = {c.topic: c.msgtype for c in reader.connections}
-        for conn, _, raw in iter_raw(reader, wanted):
+        for conn, _, raw in iter_raw(reader, wanted, on_damage=None if damaged is None else damaged.append):
             if conn.msgtype not in ts.types:
                 continue
             msg = ts.deserialize_cdr(raw, conn.msgtype)
@@ -248,10 +254,19 @@ def load_run(path: str | Path) -> RunData:
                 flight_rows.append(_fields(msg, _FLIGHT_FIELDS))
             elif conn.topic == FLIGHT_SUMMARY_TOPIC:
                 run.flight_summary = {n: getattr(msg, n) for n in msg.__dataclass_fields__ if n != 'header'}
+    except DamagedBagError as exc:  # never a report from damaged bytes without --skip-damaged
+        raise ReportError(str(exc)) from None
     except Exception as exc:  # a truncated or corrupt bag: keep what was read
         run.notes.append(f'{path}: reading stopped early ({type(exc).__name__}: {exc})')
     finally:
         reader.close()
+    if damaged:
+        t0 = run.channels[run.pressure_sensor()].t0_ns
+        for span in damaged:
+            a = 0.0 if span.start_ns is None else (span.start_ns - t0) / 1e9
+            b = a if span.end_ns is None else (span.end_ns - t0) / 1e9
+            run.damaged.append((a, b))
+            run.notes.append(f'DAMAGED, skipped (a gap, shaded grey): {span.describe(t0)}')
     if status_rows:
         run.status = {k: np.array([r[k] for r in status_rows]) for k in _STATUS_FIELDS}
         run.analysis_source = 'recorded'
@@ -403,11 +418,15 @@ def fig_pressure(run: RunData, out: Path) -> list[Figure]:
         label=f'kernel-smoothed mean (Gaussian, sigma {run.smoothing_sigma:g} s)',
     )
     _shade(ax, run.events)
+    for a, b in run.damaged:  # skipped damaged data (--skip-damaged)
+        ax.axvspan(a, b, color='#888888', alpha=0.45, lw=0, hatch='//')
     handles, _ = ax.get_legend_handles_labels()
     handles += [
         Patch(color=_LEVEL_COLOURS[1], alpha=0.35, label='PERTURBED zone'),
         Patch(color=_LEVEL_COLOURS[2], alpha=0.35, label='UNSTABLE zone'),
     ]
+    if run.damaged:
+        handles.append(Patch(color='#888888', alpha=0.45, label='damaged data, skipped'))
     ax.legend(handles=handles, loc='lower center', fontsize=8)
     ax.set(xlabel='t [s]', ylabel='p [MPa]', title=f'{run.name}: chamber pressure')
     ax.grid(alpha=0.3)
@@ -911,6 +930,7 @@ def make_report(
     reference: str | Path | None = None,
     offline_flight: bool = True,
     progress: Callable[[str], None] | None = None,
+    skip_damaged: bool = False,
 ) -> Path:
     """Write ``out_dir/report.html`` plus the PNG and CSV of every figure; returns the page.
 
@@ -942,7 +962,7 @@ def make_report(
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     step('read')
-    run = load_run(run_path)
+    run = load_run(run_path, skip_damaged=skip_damaged)
     step('analysis')
     try:
         _offline_analysis(run)
@@ -1099,6 +1119,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         '-q', '--quiet', action='store_true', help='no progress bars, print only the page paths'
     )
+    parser.add_argument(
+        '--skip-damaged',
+        action='store_true',
+        help='report around damaged chunks (shaded, listed) instead of stopping',
+    )
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     if not 0.0 < args.elevation < 90.0:
         parser.exit(2, f'srm report: --elevation must be in (0, 90) deg, got {args.elevation:g}\n')
@@ -1116,7 +1141,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     show = _progress_enabled(args.quiet)
     jobs = args.jobs or os.cpu_count() or 1
     jobs = max(1, min(jobs, len(runs)))
-    opts = {'elevation': args.elevation, 'reference': args.reference, 'offline_flight': not args.no_flight}
+    opts = {'elevation': args.elevation, 'reference': args.reference, 'offline_flight': not args.no_flight,
+            'skip_damaged': args.skip_damaged}
     status = 0
     results: dict[int, str] = {}
     if jobs == 1:

@@ -36,9 +36,10 @@ NODES: dict[str, str] = {
     'flight': 'srm_flight.flight_node',
     'foxglove': 'srm_stand.foxglove_bridge_node',
     'replay': 'srm_stand.replay_node',
+    'acquire': 'srm_stand.acquire_node',
 }
 #: Stop order on shutdown.
-STOP_ORDER = ('replay', 'foxglove', 'analysis', 'flight', 'recorder')
+STOP_ORDER = ('acquire', 'replay', 'foxglove', 'analysis', 'flight', 'recorder')
 SIGINT_TIMEOUT = 10.0
 SIGTERM_TIMEOUT = 5.0
 DEFAULT_BAG = 'sprm01_233K_violent'
@@ -192,7 +193,13 @@ def _build(args: argparse.Namespace, record: Path | None, notes: list[str]) -> l
     if 'foxglove' in ok:
         specs.append(NodeSpec('foxglove', NODES['foxglove'],
                               [*params, '-p', f'port:={int(args.foxglove_port)}']))
-    if args.bag is not None or not args.no_replay:
+    if getattr(args, 'source', None):
+        # Live source instead of a bag: the acquisition node publishes the stand topics.
+        acquire = [*params, '-p', f'source:={args.source}']
+        if subscribers:
+            acquire += ['-p', f'wait_for_subscribers:={subscribers}']
+        specs.append(NodeSpec('acquire', NODES['acquire'], acquire))
+    elif args.bag is not None or not args.no_replay:
         replay = [*params]
         if args.bag is not None:
             replay += ['-p', f'bag:={args.bag}']
@@ -229,6 +236,8 @@ def _parser(prog: str) -> argparse.ArgumentParser:
                      '(default runs/<UTC stamp>_<bag>/)')
     rec.add_argument('--no-record', action='store_true', help='do not start the recorder')
     p.add_argument('--no-replay', action='store_true', help='do not start the replay node (live stand)')
+    p.add_argument('--source', metavar='URL', help='live DAQ source instead of a bag: tcp://HOST:PORT, '
+                   'udp://HOST:PORT or a growing CSV/TSV/TDMS file (srm acquire, docs/acquisition.md)')
     return p
 
 
@@ -322,6 +331,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser('srm run')
     args = parser.parse_args(own)
     try:
+        if args.source and args.bag is not None:
+            raise ReplayError('--source and --bag: give one (a live source or a bag to replay)')
         if args.bag is not None:
             args.bag = str(_resolve_bag(args.bag))
         if args.params_file and not Path(args.params_file).is_file():

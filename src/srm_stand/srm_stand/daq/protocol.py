@@ -86,11 +86,11 @@ MAX_RATE = 10e6
 MAX_STRING = 1 << 20  # definition_yaml may be long; names are limited separately
 MAX_NAME = 255
 
-_HELLO_FIXED = struct.Struct('<HHdq')          # n_channels, reserved, grain_temperature, t0_ns
-_CHANNEL_FIXED = struct.Struct('<BBHddd')      # dtype, reserved, reserved, rate, scale, offset
-_DATA_FIXED = struct.Struct('<HH')             # n_sections, reserved
-_SECTION = struct.Struct('<HHIQq')             # channel, reserved, n_samples, first_index, daq_time_ns
-_BYE_FIXED = struct.Struct('<HH')              # n_channels, reserved
+_HELLO_FIXED = struct.Struct('<HHdq')  # n_channels, reserved, grain_temperature, t0_ns
+_CHANNEL_FIXED = struct.Struct('<BBHddd')  # dtype, reserved, reserved, rate, scale, offset
+_DATA_FIXED = struct.Struct('<HH')  # n_sections, reserved
+_SECTION = struct.Struct('<HHIQq')  # channel, reserved, n_samples, first_index, daq_time_ns
+_BYE_FIXED = struct.Struct('<HH')  # n_channels, reserved
 _U32 = struct.Struct('<I')
 _U64 = struct.Struct('<Q')
 
@@ -139,22 +139,29 @@ class ChannelSpec:
         for label, text in (('quantity', self.quantity), ('unit', self.unit), ('frame_id', self.frame_id)):
             if len(text.encode()) > MAX_NAME:
                 raise DaqProtocolError(
-                    f'{where}: channel {self.name!r}: {label} longer than {MAX_NAME} bytes')
+                    f'{where}: channel {self.name!r}: {label} longer than {MAX_NAME} bytes'
+                )
         if not self.quantity or not self.unit:
             raise DaqProtocolError(f'{where}: channel {self.name!r}: quantity and unit must not be empty')
         if not (math.isfinite(self.sample_rate) and 0 < self.sample_rate <= MAX_RATE):
-            raise DaqProtocolError(f'{where}: channel {self.name!r}: absurd sample rate '
-                                   f'{self.sample_rate!r} Hz (accepted 0 < rate <= {MAX_RATE:g})')
+            raise DaqProtocolError(
+                f'{where}: channel {self.name!r}: absurd sample rate '
+                f'{self.sample_rate!r} Hz (accepted 0 < rate <= {MAX_RATE:g})'
+            )
         if not (math.isfinite(self.scale) and self.scale != 0 and math.isfinite(self.offset)):
-            raise DaqProtocolError(f'{where}: channel {self.name!r}: scale {self.scale!r} / offset '
-                                   f'{self.offset!r} must be finite (scale non-zero)')
+            raise DaqProtocolError(
+                f'{where}: channel {self.name!r}: scale {self.scale!r} / offset '
+                f'{self.offset!r} must be finite (scale non-zero)'
+            )
         try:
             code = _DTYPE_CODES[np.dtype(self.dtype).newbyteorder('<')]
         except (TypeError, KeyError):
             code = None
         if code is None:
-            raise DaqProtocolError(f'{where}: channel {self.name!r}: dtype {self.dtype!r} is not one of '
-                                   'int16, int32, float32, float64')
+            raise DaqProtocolError(
+                f'{where}: channel {self.name!r}: dtype {self.dtype!r} is not one of '
+                'int16, int32, float32, float64'
+            )
 
     def to_si(self, raw: np.ndarray) -> np.ndarray:
         """float64 SI values of raw wire samples (vectorised)."""
@@ -233,6 +240,7 @@ Frame = Hello | Data | Bye | Keepalive | ErrorFrame
 
 # ----------------------------------------------------------------------------- encoding
 
+
 def _string(text: str) -> bytes:
     raw = text.encode('utf-8')
     return _U32.pack(len(raw)) + raw
@@ -240,10 +248,12 @@ def _string(text: str) -> bytes:
 
 def _frame(kind: int, session_id: int, sequence: int, payload: bytes | bytearray | memoryview) -> bytes:
     if len(payload) > MAX_PAYLOAD:
-        raise DaqProtocolError(f'frame payload of {len(payload)} bytes exceeds {MAX_PAYLOAD} '
-                               '(send fewer samples per frame)')
-    head = HEADER.pack(MAGIC, VERSION, kind, HEADER_SIZE, len(payload), session_id & 0xFFFFFFFF,
-                       sequence, 0, 0)
+        raise DaqProtocolError(
+            f'frame payload of {len(payload)} bytes exceeds {MAX_PAYLOAD} (send fewer samples per frame)'
+        )
+    head = HEADER.pack(
+        MAGIC, VERSION, kind, HEADER_SIZE, len(payload), session_id & 0xFFFFFFFF, sequence, 0, 0
+    )
     crc = zlib.crc32(payload, zlib.crc32(head[:28]))
     return head[:28] + _U32.pack(crc) + bytes(payload)
 
@@ -256,18 +266,31 @@ def encode_hello(hello: Hello) -> bytes:
     if len(set(names)) != len(names):
         raise DaqProtocolError(f'HELLO: channel names are not unique: {", ".join(names)}')
     parts = [_HELLO_FIXED.pack(len(hello.channels), 0, float(hello.grain_temperature), int(hello.t0_ns))]
-    parts += [_string(s) for s in (hello.stream, hello.motor, hello.propellant, hello.scenario,
-                                   hello.description, hello.definition_yaml)]
+    parts += [
+        _string(s)
+        for s in (
+            hello.stream,
+            hello.motor,
+            hello.propellant,
+            hello.scenario,
+            hello.description,
+            hello.definition_yaml,
+        )
+    ]
     for c in hello.channels:
         c.check('HELLO')
-        parts.append(_CHANNEL_FIXED.pack(_DTYPE_CODES[c.np_dtype], 0, 0, float(c.sample_rate),
-                                         float(c.scale), float(c.offset)))
+        parts.append(
+            _CHANNEL_FIXED.pack(
+                _DTYPE_CODES[c.np_dtype], 0, 0, float(c.sample_rate), float(c.scale), float(c.offset)
+            )
+        )
         parts += [_string(s) for s in (c.name, c.quantity, c.unit, c.frame_id)]
     return _frame(KIND_HELLO, hello.session_id, hello.sequence, b''.join(parts))
 
 
-def encode_data(session_id: int, sequence: int, sections: Sequence[Section],
-                channels: Sequence[ChannelSpec]) -> bytes:
+def encode_data(
+    session_id: int, sequence: int, sections: Sequence[Section], channels: Sequence[ChannelSpec]
+) -> bytes:
     """Bytes of a DATA frame; each section's ``raw`` is converted to its channel's wire dtype."""
     parts = [_DATA_FIXED.pack(len(sections), 0)]
     for s in sections:
@@ -298,15 +321,18 @@ def encode_error(message: str) -> bytes:
 
 # ----------------------------------------------------------------------------- decoding
 
+
 class _Reader:
     def __init__(self, buf: memoryview, what: str) -> None:
         self.buf, self.pos, self.what = buf, 0, what
 
     def take(self, n: int) -> memoryview:
         if self.pos + n > len(self.buf):
-            raise DaqProtocolError(f'{self.what}: payload too short ({len(self.buf)} bytes, '
-                                   f'field at byte {self.pos} needs {n} more)')
-        out = self.buf[self.pos:self.pos + n]
+            raise DaqProtocolError(
+                f'{self.what}: payload too short ({len(self.buf)} bytes, '
+                f'field at byte {self.pos} needs {n} more)'
+            )
+        out = self.buf[self.pos : self.pos + n]
         self.pos += n
         return out
 
@@ -316,8 +342,9 @@ class _Reader:
     def string(self, limit: int = MAX_STRING) -> str:
         (n,) = self.unpack(_U32)
         if n > limit:
-            raise DaqProtocolError(f'{self.what}: string of {n} bytes at byte {self.pos - 4} '
-                                   f'(at most {limit} accepted)')
+            raise DaqProtocolError(
+                f'{self.what}: string of {n} bytes at byte {self.pos - 4} (at most {limit} accepted)'
+            )
         try:
             return bytes(self.take(n)).decode('utf-8')
         except UnicodeDecodeError:
@@ -325,8 +352,9 @@ class _Reader:
 
     def done(self) -> None:
         if self.pos != len(self.buf):
-            raise DaqProtocolError(f'{self.what}: {len(self.buf) - self.pos} unexpected bytes after the '
-                                   'last field')
+            raise DaqProtocolError(
+                f'{self.what}: {len(self.buf) - self.pos} unexpected bytes after the last field'
+            )
 
 
 def _hello(session_id: int, seq: int, payload: memoryview) -> Hello:
@@ -339,20 +367,39 @@ def _hello(session_id: int, seq: int, payload: memoryview) -> Hello:
     for _k in range(n):
         code, _, _, rate, scale, offset = r.unpack(_CHANNEL_FIXED)
         if code not in DTYPES:
-            raise DaqProtocolError(f'HELLO: channel {_k}: unknown dtype code {code} (1 int16, 2 int32, '
-                                   '3 float32, 4 float64)')
+            raise DaqProtocolError(
+                f'HELLO: channel {_k}: unknown dtype code {code} (1 int16, 2 int32, 3 float32, 4 float64)'
+            )
         name, quantity, unit, frame_id = (r.string(MAX_NAME) for _ in range(4))
-        spec = ChannelSpec(name=name, quantity=quantity, unit=unit, sample_rate=rate,
-                           dtype=DTYPES[code].name, scale=scale, offset=offset, frame_id=frame_id)
+        spec = ChannelSpec(
+            name=name,
+            quantity=quantity,
+            unit=unit,
+            sample_rate=rate,
+            dtype=DTYPES[code].name,
+            scale=scale,
+            offset=offset,
+            frame_id=frame_id,
+        )
         spec.check('HELLO')
         chans.append(spec)
     r.done()
     names = [c.name for c in chans]
     if len(set(names)) != len(names):
         raise DaqProtocolError(f'HELLO: channel names are not unique: {", ".join(names)}')
-    return Hello(session_id=session_id, sequence=seq, channels=tuple(chans), stream=stream, motor=motor,
-                 propellant=prop, grain_temperature=t_i, scenario=scen, description=desc,
-                 definition_yaml=defn, t0_ns=t0)
+    return Hello(
+        session_id=session_id,
+        sequence=seq,
+        channels=tuple(chans),
+        stream=stream,
+        motor=motor,
+        propellant=prop,
+        grain_temperature=t_i,
+        scenario=scen,
+        description=desc,
+        definition_yaml=defn,
+        t0_ns=t0,
+    )
 
 
 def _data(session_id: int, seq: int, payload: memoryview, channels: Sequence[ChannelSpec] | None) -> Data:
@@ -369,8 +416,10 @@ def _data(session_id: int, seq: int, payload: memoryview, channels: Sequence[Cha
             raise DaqProtocolError(f'DATA: section for channel {ch}, the stream has {len(channels)}')
         dt = channels[ch].np_dtype
         if count == 0 or count * dt.itemsize > len(payload) - r.pos:
-            raise DaqProtocolError(f'DATA: channel {channels[ch].name!r}: absurd sample count {count} '
-                                   f'({len(payload) - r.pos} payload bytes left)')
+            raise DaqProtocolError(
+                f'DATA: channel {channels[ch].name!r}: absurd sample count {count} '
+                f'({len(payload) - r.pos} payload bytes left)'
+            )
         if first > (1 << 62):
             raise DaqProtocolError(f'DATA: channel {channels[ch].name!r}: absurd first sample index {first}')
         raw = np.frombuffer(r.take(count * dt.itemsize), dtype=dt)
@@ -407,7 +456,8 @@ def _decode(head: bytes | memoryview, payload: memoryview, channels: Sequence[Ch
     kind, psize, sid, seq, crc = _check_header(head)
     if len(payload) != psize:
         raise DaqProtocolError(
-            f'truncated {_KIND_NAMES[kind]} frame: {len(payload)} of {psize} payload bytes')
+            f'truncated {_KIND_NAMES[kind]} frame: {len(payload)} of {psize} payload bytes'
+        )
     if zlib.crc32(payload, zlib.crc32(head[:28])) != crc:
         raise DaqProtocolError(f'{_KIND_NAMES[kind]} frame sequence {seq}: CRC mismatch (corrupted bytes)')
     if kind == KIND_HELLO:
@@ -427,7 +477,7 @@ def decode_datagram(datagram: bytes | memoryview, channels: Sequence[ChannelSpec
     """One UDP datagram = exactly one frame. ``channels``: the session's HELLO descriptors (None before)."""
     view = memoryview(datagram)
     if len(view) < HEADER_SIZE:
-        if bytes(view[:4]) != MAGIC[:len(view[:4])]:
+        if bytes(view[:4]) != MAGIC[: len(view[:4])]:
             raise DaqProtocolError(f'not an srm-daq stream: magic {bytes(view[:4])!r}, expected {MAGIC!r}')
         raise DaqProtocolError(f'truncated frame: {len(view)} bytes, the header alone has {HEADER_SIZE}')
     return _decode(view[:HEADER_SIZE], view[HEADER_SIZE:], channels)
@@ -454,12 +504,12 @@ class FrameDecoder:
         pos = 0
         try:
             while len(buf) - pos >= HEADER_SIZE:
-                head = bytes(buf[pos:pos + HEADER_SIZE])
+                head = bytes(buf[pos : pos + HEADER_SIZE])
                 _, psize, *_ = _check_header(head)
                 end = pos + HEADER_SIZE + psize
                 if len(buf) < end:
                     break
-                frame = _decode(head, memoryview(bytes(buf[pos + HEADER_SIZE:end])), self.channels)
+                frame = _decode(head, memoryview(bytes(buf[pos + HEADER_SIZE : end])), self.channels)
                 pos = end
                 if isinstance(frame, Hello):
                     self.channels = frame.channels
@@ -478,7 +528,8 @@ class FrameDecoder:
             n = len(self._buf)
             if n >= 4 and bytes(self._buf[:4]) != MAGIC:
                 raise DaqProtocolError(
-                    f'not an srm-daq stream: magic {bytes(self._buf[:4])!r}, expected {MAGIC!r}')
+                    f'not an srm-daq stream: magic {bytes(self._buf[:4])!r}, expected {MAGIC!r}'
+                )
             want = ''
             if n >= HEADER_SIZE:
                 _, psize, *_ = _check_header(bytes(self._buf[:HEADER_SIZE]))

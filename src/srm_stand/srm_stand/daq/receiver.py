@@ -65,8 +65,15 @@ class IngestQueue:
         self.overflow_frames = 0
         self.overflow_bytes = 0
 
-    def put(self, kind: str, payload: Any, nbytes: int = 0, *, block: bool = True,
-            stop: threading.Event | None = None) -> bool:
+    def put(
+        self,
+        kind: str,
+        payload: Any,
+        nbytes: int = 0,
+        *,
+        block: bool = True,
+        stop: threading.Event | None = None,
+    ) -> bool:
         """Queue one item; blocks while full (``block``), else returns False and counts the drop."""
         with self._cond:
             while self._bytes and self._bytes + nbytes > self.max_bytes:
@@ -111,8 +118,9 @@ def _nbytes(frame: Any) -> int:
 
 
 class _Base:
-    def __init__(self, queue: IngestQueue, host: str, port: int, *, hello_timeout: float,
-                 idle_timeout: float) -> None:
+    def __init__(
+        self, queue: IngestQueue, host: str, port: int, *, hello_timeout: float, idle_timeout: float
+    ) -> None:
         self.queue = queue
         self.host, self.port = host, int(port)
         self.hello_timeout = float(hello_timeout)
@@ -150,8 +158,15 @@ class TcpReceiver(_Base):
         A session silent (no frame, not even KEEPALIVE) this long is closed, s.
     """
 
-    def __init__(self, queue: IngestQueue, host: str = '127.0.0.1', port: int = 0, *,
-                 hello_timeout: float = 5.0, idle_timeout: float = 10.0) -> None:
+    def __init__(
+        self,
+        queue: IngestQueue,
+        host: str = '127.0.0.1',
+        port: int = 0,
+        *,
+        hello_timeout: float = 5.0,
+        idle_timeout: float = 10.0,
+    ) -> None:
         super().__init__(queue, host, port, hello_timeout=hello_timeout, idle_timeout=idle_timeout)
         self._srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self._srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -164,7 +179,7 @@ class TcpReceiver(_Base):
         self._srv.settimeout(0.2)
         self.port = self._srv.getsockname()[1]
         self._lock = threading.Lock()
-        self._active: tuple[int, socket.socket, str] | None = None   # (session_id, conn, peer)
+        self._active: tuple[int, socket.socket, str] | None = None  # (session_id, conn, peer)
         self.connections = 0
 
     @property
@@ -184,6 +199,15 @@ class TcpReceiver(_Base):
                 _close(self._active[1])
         super().stop()
 
+    def drop_active(self, text: str) -> None:
+        """Close the streaming session's connection with an ERROR frame (the consumer found it broken)."""
+        with self._lock:
+            act = self._active
+        if act is not None:
+            with contextlib.suppress(OSError):
+                act[1].sendall(encode_error(text))
+            _close(act[1])
+
     def _accept(self) -> None:
         while not self._stop.is_set():
             try:
@@ -194,8 +218,9 @@ class TcpReceiver(_Base):
                 return
             self.connections += 1
             peer = f'tcp://{addr[0]}:{addr[1]}'
-            t = threading.Thread(target=self._serve, args=(conn, peer), name=f'daq-tcp-{addr[1]}',
-                                 daemon=True)
+            t = threading.Thread(
+                target=self._serve, args=(conn, peer), name=f'daq-tcp-{addr[1]}', daemon=True
+            )
             t.start()
             self._threads = [x for x in self._threads if x.is_alive()] + [t]
 
@@ -224,8 +249,9 @@ class TcpReceiver(_Base):
             try:
                 first = read_frame(exact, None)
             except TimeoutError:
-                self._refuse(conn, peer,
-                             f'sent nothing for {self.hello_timeout:g} s (no HELLO); connection closed')
+                self._refuse(
+                    conn, peer, f'sent nothing for {self.hello_timeout:g} s (no HELLO); connection closed'
+                )
                 return
             if not isinstance(first, Hello):
                 raise DaqProtocolError(f'first frame is {type(first).__name__.upper()}, expected HELLO')
@@ -233,13 +259,15 @@ class TcpReceiver(_Base):
                 act = self._active
                 if act is not None and act[0] != first.session_id:
                     self.refused += 1
-                    msg = (f'refused: another sender is streaming (session {act[0]:#x} from {act[2]}); '
-                           'one session at a time')
+                    msg = (
+                        f'refused: another sender is streaming (session {act[0]:#x} from {act[2]}); '
+                        'one session at a time'
+                    )
                     conn.sendall(encode_error(msg))
                     self.notice('warn', f'{peer}: {msg}')
                     _close(conn)
                     return
-                if act is not None:          # reconnect of the streaming session: take over
+                if act is not None:  # reconnect of the streaming session: take over
                     _close(act[1])
                 self._active = (first.session_id, conn, peer)
             session, channels = first.session_id, first.channels
@@ -249,22 +277,27 @@ class TcpReceiver(_Base):
                 try:
                     frame = read_frame(exact, channels)
                 except TimeoutError:
-                    self._refuse(conn, peer, f'session {session:#x} silent for {self.idle_timeout:g} s; '
-                                 'connection closed')
+                    self._refuse(
+                        conn,
+                        peer,
+                        f'session {session:#x} silent for {self.idle_timeout:g} s; connection closed',
+                    )
                     self.queue.put('disconnect', session, 0)
                     return
                 self.frames += 1
                 if isinstance(frame, Hello):
                     if frame.session_id != session:
-                        raise DaqProtocolError(f'HELLO of session {frame.session_id:#x} inside session '
-                                               f'{session:#x}')
+                        raise DaqProtocolError(
+                            f'HELLO of session {frame.session_id:#x} inside session {session:#x}'
+                        )
                     channels = frame.channels
                     self.queue.put('hello', (frame, peer), 64, stop=self._stop)
                 elif isinstance(frame, Data):
                     if frame.session_id != session:
-                        raise DaqProtocolError(f'DATA of session {frame.session_id:#x} inside session '
-                                               f'{session:#x}')
-                    self.queue.put('data', frame, _nbytes(frame), stop=self._stop)   # blocks: back-pressure
+                        raise DaqProtocolError(
+                            f'DATA of session {frame.session_id:#x} inside session {session:#x}'
+                        )
+                    self.queue.put('data', frame, _nbytes(frame), stop=self._stop)  # blocks: back-pressure
                 elif isinstance(frame, Bye):
                     self.queue.put('bye', frame, 0, stop=self._stop)
                     session = None
@@ -278,8 +311,10 @@ class TcpReceiver(_Base):
                 self.errors += 1
                 self.notice('error', f'{peer}: {exc}')
             elif session is not None and not self._stop.is_set():
-                self.notice('warn', f'{peer}: connection closed without BYE (session {session:#x}); '
-                            'waiting for a reconnect')
+                self.notice(
+                    'warn',
+                    f'{peer}: connection closed without BYE (session {session:#x}); waiting for a reconnect',
+                )
         except DaqProtocolError as exc:
             self.errors += 1
             self._refuse(conn, peer, f'{exc}; connection closed', level='error')
@@ -315,8 +350,16 @@ class UdpReceiver(_Base):
     ``idle_timeout`` ends; then another session may start.
     """
 
-    def __init__(self, queue: IngestQueue, host: str = '127.0.0.1', port: int = 0, *,
-                 hello_timeout: float = 5.0, idle_timeout: float = 10.0, rcvbuf: int = 8 << 20) -> None:
+    def __init__(
+        self,
+        queue: IngestQueue,
+        host: str = '127.0.0.1',
+        port: int = 0,
+        *,
+        hello_timeout: float = 5.0,
+        idle_timeout: float = 10.0,
+        rcvbuf: int = 8 << 20,
+    ) -> None:
         super().__init__(queue, host, port, hello_timeout=hello_timeout, idle_timeout=idle_timeout)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
@@ -362,8 +405,9 @@ class UdpReceiver(_Base):
         buf = bytearray(1 << 16)
         while not self._stop.is_set():
             if self._session is not None and time.monotonic() - self._last > self.idle_timeout:
-                self.notice('warn',
-                            f'udp session {self._session:#x} silent for {self.idle_timeout:g} s; ended')
+                self.notice(
+                    'warn', f'udp session {self._session:#x} silent for {self.idle_timeout:g} s; ended'
+                )
                 self.queue.put('disconnect', self._session, 0)
                 self._session, self._channels = None, None
             try:
@@ -387,9 +431,12 @@ class UdpReceiver(_Base):
             if self._session is not None and sid != self._session:
                 self.foreign += 1
                 if self.foreign == 1 or self.foreign % 1000 == 0:
-                    self.notice('warn', f'{peer}: refused: another sender is streaming (session '
-                                        f'{self._session:#x}); {self.foreign} datagram(s) of session '
-                                        f'{sid:#x} dropped')
+                    self.notice(
+                        'warn',
+                        f'{peer}: refused: another sender is streaming (session '
+                        f'{self._session:#x}); {self.foreign} datagram(s) of session '
+                        f'{sid:#x} dropped',
+                    )
                 continue
             self._last = time.monotonic()
             self.frames += 1
@@ -402,9 +449,11 @@ class UdpReceiver(_Base):
                     self.queue.put('hello', (frame, peer), 64, block=False)
             elif isinstance(frame, Data):
                 if not self.queue.put('data', frame, _nbytes(frame), block=False):
-                    self._error(f'{peer}: ingest ring buffer full ({self.queue.max_bytes} bytes): '
-                                f'{self.queue.overflow_frames} frame(s), {self.queue.overflow_bytes} bytes '
-                                'dropped so far')
+                    self._error(
+                        f'{peer}: ingest ring buffer full ({self.queue.max_bytes} bytes): '
+                        f'{self.queue.overflow_frames} frame(s), {self.queue.overflow_bytes} bytes '
+                        'dropped so far'
+                    )
             elif isinstance(frame, Bye):
                 self.queue.put('bye', frame, 0, stop=self._stop)
                 self._session, self._channels = None, None

@@ -84,20 +84,42 @@ class DaqSender:
         UDP: largest datagram, bytes.
     """
 
-    def __init__(self, url: str, channels: Sequence[ChannelSpec | Mapping[str, Any]], *,
-                 session_id: int | None = None, stream: str = '', motor: str = '', propellant: str = '',
-                 grain_temperature: float = float('nan'), scenario: str = '', description: str = '',
-                 definition_yaml: str = '', t0_ns: int = NO_TIME, connect_timeout: float = 10.0,
-                 hello_interval: float = 1.0, max_datagram: int = UDP_MAX) -> None:
+    def __init__(
+        self,
+        url: str,
+        channels: Sequence[ChannelSpec | Mapping[str, Any]],
+        *,
+        session_id: int | None = None,
+        stream: str = '',
+        motor: str = '',
+        propellant: str = '',
+        grain_temperature: float = float('nan'),
+        scenario: str = '',
+        description: str = '',
+        definition_yaml: str = '',
+        t0_ns: int = NO_TIME,
+        connect_timeout: float = 10.0,
+        hello_interval: float = 1.0,
+        max_datagram: int = UDP_MAX,
+    ) -> None:
         self.url = url
         self.scheme, self.host, self.port = parse_url(url)
         self.channels = channel_specs(channels)
         self.session_id = int.from_bytes(os.urandom(4), 'little') if session_id is None else int(session_id)
-        self.hello = Hello(session_id=self.session_id, sequence=0, channels=self.channels, stream=stream,
-                           motor=motor, propellant=propellant, grain_temperature=grain_temperature,
-                           scenario=scenario, description=description, definition_yaml=definition_yaml,
-                           t0_ns=t0_ns)
-        encode_hello(self.hello)   # checks the descriptors before anything is sent
+        self.hello = Hello(
+            session_id=self.session_id,
+            sequence=0,
+            channels=self.channels,
+            stream=stream,
+            motor=motor,
+            propellant=propellant,
+            grain_temperature=grain_temperature,
+            scenario=scenario,
+            description=description,
+            definition_yaml=definition_yaml,
+            t0_ns=t0_ns,
+        )
+        encode_hello(self.hello)  # checks the descriptors before anything is sent
         self.sequence = 0
         self.next_index = [0] * len(self.channels)
         self._names = {c.name: k for k, c in enumerate(self.channels)}
@@ -178,9 +200,14 @@ class DaqSender:
         """Consume sequence numbers without sending (tests: a frame lost on the way)."""
         self.sequence += int(frames)
 
-    def send(self, samples: np.ndarray | Mapping[str, np.ndarray], *,
-             daq_time_ns: int | Mapping[str, int] | None = None,
-             first_index: Mapping[str, int] | None = None, transmit: bool = True) -> int:
+    def send(
+        self,
+        samples: np.ndarray | Mapping[str, np.ndarray],
+        *,
+        daq_time_ns: int | Mapping[str, int] | None = None,
+        first_index: Mapping[str, int] | None = None,
+        transmit: bool = True,
+    ) -> int:
         """Send samples as one DATA frame; returns the number of frames sent.
 
         Parameters
@@ -220,8 +247,9 @@ class DaqSender:
             out = []
             for name, arr in samples.items():
                 if name not in self._names:
-                    raise DaqError(f'{self.url}: no channel {name!r} in this stream '
-                                   f'({", ".join(self._names)})')
+                    raise DaqError(
+                        f'{self.url}: no channel {name!r} in this stream ({", ".join(self._names)})'
+                    )
                 out.append((self._names[name], np.asarray(arr).reshape(-1)))
             return out
         arr = np.asarray(samples)
@@ -247,8 +275,10 @@ class DaqSender:
         if n <= fit:
             return [sections]
         if len({s.raw.size for s in sections}) > 1:
-            raise DaqError(f'{self.url}: a frame of {n} samples per channel exceeds one UDP datagram '
-                           f'({fit} fit); send fewer samples per call')
+            raise DaqError(
+                f'{self.url}: a frame of {n} samples per channel exceeds one UDP datagram '
+                f'({fit} fit); send fewer samples per call'
+            )
         out = []
         for start in range(0, n, fit):
             piece = []
@@ -256,7 +286,7 @@ class DaqSender:
                 t = s.daq_time_ns
                 if t != NO_TIME:
                     t += round(start * 1e9 / self.channels[s.channel].sample_rate)
-                piece.append(Section(s.channel, s.first_index + start, s.raw[start:start + fit], t))
+                piece.append(Section(s.channel, s.first_index + start, s.raw[start : start + fit], t))
             out.append(piece)
         return out
 
@@ -275,8 +305,10 @@ class DaqSender:
                 self._sock.sendall(data)
         except (BrokenPipeError, ConnectionResetError, ConnectionRefusedError) as exc:
             msg = self._drain_reply(timeout=0.5)
-            raise DaqError(f'{self.url}: receiver ' + (f'refused: {msg}' if msg else
-                                                       f'closed the connection ({exc.strerror})')) from None
+            raise DaqError(
+                f'{self.url}: receiver '
+                + (f'refused: {msg}' if msg else f'closed the connection ({exc.strerror})')
+            ) from None
         self.frames_sent += 1
         self.bytes_sent += len(data)
 

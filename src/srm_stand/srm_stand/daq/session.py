@@ -93,8 +93,10 @@ class Gap:
     def text(self) -> str:
         est = ' (estimated from elapsed time)' if self.estimated else ''
         fr = f', {self.frames} frame(s)' if self.frames else ''
-        return (f'gap: {self.sensor_id} record {self.record}: {self.missing} samples missing at index '
-                f'{self.index} ({self.reason}{fr}){est}')
+        return (
+            f'gap: {self.sensor_id} record {self.record}: {self.missing} samples missing at index '
+            f'{self.index} ({self.reason}{fr}){est}'
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -133,13 +135,13 @@ class _Chan:
     spec: ChannelSpec
     topic: str
     block_size: int
-    next_record: int = 0          # record index of the next expected sample
-    offset: int | None = None     # record index = session index + offset (None: first data)
-    t_ref_ns: int | None = None   # stamp of record index t_ref_index
+    next_record: int = 0  # record index of the next expected sample
+    offset: int | None = None  # record index = session index + offset (None: first data)
+    t_ref_ns: int | None = None  # stamp of record index t_ref_index
     t_ref_index: int = 0
     pieces: list[np.ndarray] = field(default_factory=list)
     buffered: int = 0
-    buf_start: int = 0            # record index of the first buffered sample
+    buf_start: int = 0  # record index of the first buffered sample
     last_session_index: int | None = None
     stats: ChannelStats | None = None
 
@@ -150,10 +152,14 @@ def _same_channels(a: tuple[ChannelSpec, ...], b: tuple[ChannelSpec, ...]) -> bo
 
 
 def _firing(h: Hello) -> FiringInfo:
-    return FiringInfo(motor=h.motor, propellant=h.propellant, grain_temperature=h.grain_temperature,
-                      scenario=h.scenario, description=h.description or (f'live: {h.stream}' if h.stream else
-                                                                        'live acquisition'),
-                      definition_yaml=h.definition_yaml)
+    return FiringInfo(
+        motor=h.motor,
+        propellant=h.propellant,
+        grain_temperature=h.grain_temperature,
+        scenario=h.scenario,
+        description=h.description or (f'live: {h.stream}' if h.stream else 'live acquisition'),
+        definition_yaml=h.definition_yaml,
+    )
 
 
 def _firing_key(h: Hello) -> tuple:
@@ -215,14 +221,24 @@ class Assembler:
             for c in self._chans:
                 c.offset = None
                 c.last_session_index = None
-            out.append(Notice('warn', f'new session {hello.session_id:#x}{" from " + peer if peer else ""} '
-                                      f'with the same channels: DAQ restart, record {self.record} continues '
-                                      'after a gap'))
+            out.append(
+                Notice(
+                    'warn',
+                    f'new session {hello.session_id:#x}{" from " + peer if peer else ""} '
+                    f'with the same channels: DAQ restart, record {self.record} continues '
+                    'after a gap',
+                )
+            )
         else:
             if self._hello is not None:
                 what = 'channel set or rate changed' if not same_chans else 'another firing'
-                out.append(Notice('warn', f'{what} (session {hello.session_id:#x}): record {self.record} '
-                                          f'ends, record {self.record + 1} starts'))
+                out.append(
+                    Notice(
+                        'warn',
+                        f'{what} (session {hello.session_id:#x}): record {self.record} '
+                        f'ends, record {self.record + 1} starts',
+                    )
+                )
             out.append(self._new_record(hello))
         self._hello = hello
         self.session_id = hello.session_id
@@ -242,8 +258,13 @@ class Assembler:
             self.stats[spec.name] = st
             self._chans.append(_Chan(spec=spec, topic=block_topic(spec.quantity), block_size=size, stats=st))
         stamp = hello.t0_ns if hello.t0_ns != NO_TIME else self._clock()
-        return RecordStart(record=self.record, channels=hello.channels, firing=_firing(hello),
-                           stamp_ns=stamp, reason='first session' if self.record == 0 else 'changed')
+        return RecordStart(
+            record=self.record,
+            channels=hello.channels,
+            firing=_firing(hello),
+            stamp_ns=stamp,
+            reason='first session' if self.record == 0 else 'changed',
+        )
 
     def on_data(self, data: Data) -> list[Event]:
         """A DATA frame of the current session."""
@@ -269,7 +290,7 @@ class Assembler:
                 c.offset = c.next_record - sec.first_index
             first = sec.first_index + c.offset
             raw = sec.raw
-            if first < c.next_record:       # overlap or duplicate (resent after a reconnect, reordered)
+            if first < c.next_record:  # overlap or duplicate (resent after a reconnect, reordered)
                 skip = c.next_record - first
                 c.stats.duplicates += min(skip, n)
                 if skip >= n:
@@ -280,7 +301,8 @@ class Assembler:
                 if missing > MAX_GAP_S * c.spec.sample_rate:
                     raise DaqProtocolError(
                         f'DATA: channel {c.spec.name!r}: sample index jumps by {missing} '
-                        f'({missing / c.spec.sample_rate:.0f} s, more than {MAX_GAP_S:g} s)')
+                        f'({missing / c.spec.sample_rate:.0f} s, more than {MAX_GAP_S:g} s)'
+                    )
                 out.extend(self._flush_chan(c))
                 reason = 'lost frames' if lost_frames else 'index jump'
                 out.append(self._gap(c, missing, reason, lost_frames))
@@ -318,8 +340,15 @@ class Assembler:
             c.offset = None
 
     def _gap(self, c: _Chan, missing: int, reason: str, frames: int, *, estimated: bool = False) -> Gap:
-        g = Gap(sensor_id=c.spec.name, record=self.record, index=c.next_record, missing=missing,
-                reason=reason, frames=frames, estimated=estimated)
+        g = Gap(
+            sensor_id=c.spec.name,
+            record=self.record,
+            index=c.next_record,
+            missing=missing,
+            reason=reason,
+            frames=frames,
+            estimated=estimated,
+        )
         c.next_record += missing
         c.stats.missing += missing
         c.stats.gaps += 1
@@ -363,7 +392,7 @@ class Assembler:
             allv = c.pieces[0] if len(c.pieces) == 1 else np.concatenate(c.pieces)
             full = (allv.size // c.block_size) * c.block_size
             for k in range(0, full, c.block_size):
-                out.append(self._block(c, c.buf_start + k, allv[k:k + c.block_size]))
+                out.append(self._block(c, c.buf_start + k, allv[k : k + c.block_size]))
             rest = allv[full:]
             c.pieces = [rest] if rest.size else []
             c.buffered = rest.size
@@ -387,15 +416,36 @@ class Assembler:
     def _block(self, c: _Chan, first: int, values: np.ndarray) -> Block:
         stamp = c.t_ref_ns + round((first - c.t_ref_index) * _NS / c.spec.sample_rate)
         c.stats.blocks += 1
-        return Block(stamp_ns=int(stamp), sensor_id=c.spec.name, frame_id=c.spec.frame_id,
-                     quantity=c.spec.quantity, unit=c.spec.unit, sample_rate=float(c.spec.sample_rate),
-                     first_index=int(first), samples=values)
+        return Block(
+            stamp_ns=int(stamp),
+            sensor_id=c.spec.name,
+            frame_id=c.spec.frame_id,
+            quantity=c.spec.quantity,
+            unit=c.spec.unit,
+            sample_rate=float(c.spec.sample_rate),
+            first_index=int(first),
+            samples=values,
+        )
 
     def summary(self) -> dict[str, object]:
         """Counters: frames, lost/duplicate frames, sessions, records, per channel of every record."""
-        return {'frames': self.frames, 'frames_lost': self.frames_lost,
-                'frames_duplicate': self.frames_duplicate, 'sessions': self.sessions,
-                'records': self.record + 1,
-                'channels': [{name: {'samples': s.samples, 'missing': s.missing, 'gaps': s.gaps,
-                                     'duplicates': s.duplicates, 'blocks': s.blocks}
-                              for name, s in rec.items()} for rec in self.records_stats]}
+        return {
+            'frames': self.frames,
+            'frames_lost': self.frames_lost,
+            'frames_duplicate': self.frames_duplicate,
+            'sessions': self.sessions,
+            'records': self.record + 1,
+            'channels': [
+                {
+                    name: {
+                        'samples': s.samples,
+                        'missing': s.missing,
+                        'gaps': s.gaps,
+                        'duplicates': s.duplicates,
+                        'blocks': s.blocks,
+                    }
+                    for name, s in rec.items()
+                }
+                for rec in self.records_stats
+            ],
+        }
