@@ -209,14 +209,16 @@ def plateau_pressure(
     """Plateau pressure (Pa), its frame-to-frame standard deviation (Pa) and frame count.
 
     Mean of the kernel-smoothed mean ``mean`` over the frames that are ``armed`` and at least
-    ``guard`` s away from every event's [start, end] (an open event: to the end).
+    ``guard`` s away from every event's [start, end] (an open event: to the end; the widest of
+    the refined ``start``/``end`` and the detection's ``detect_start``/``detect_end`` edges).
     """
     keep = np.asarray(armed, dtype=bool) & np.isfinite(mean)
     for e in events:
-        start = _f(e.get('start'))
-        end = _f(e.get('end'))
-        if not math.isfinite(end):
-            end = math.inf
+        # the widest span the analysis gives: refined edges (start/end) and detection edges
+        starts = [_f(e.get(k)) for k in ('start', 'detect_start') if k in e]
+        ends = [_f(e.get(k)) for k in ('end', 'detect_end') if k in e]
+        start = min((v for v in starts if math.isfinite(v)), default=_NAN)
+        end = math.inf if any(not math.isfinite(v) for v in ends) or not ends else max(ends)
         if math.isfinite(start):
             keep &= ~((time >= start - guard) & (time <= end + guard))
     n = int(keep.sum())
