@@ -27,8 +27,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'response': ('srm_analysis.response_cli:main', 'QSHOD pressure-coupled response'),
     'fly': ('srm_flight.cli:main', 'pitch-plane trajectory from a thrust source'),
     'bridge': ('srm_stand.foxglove_bridge_node:main', 'serve the live topics to the Foxglove app'),
+    'discovery-server': ('srm_stand.network:discovery_server_main',
+                         'Fast DDS discovery server for --network lab (docs/network.md)'),
+    'security': ('srm_stand.security:main', 'DDS Security keystore and enclaves (docs/network.md)'),
     'report': ('srm_analysis.report:main', 'HTML report (figures, CSV) of recorded runs or bags'),
-    'campaign': ('srm_analysis.campaign:main', 'compare many firings: table, temperature sensitivity, page'),
     'acquire': ('srm_stand.acquire_node:main', 'live DAQ stream onto the stand topics; arm, trigger, '
                 'record each firing'),
     'daq-sim': ('srm_stand.daq.sim:main',
