@@ -144,19 +144,38 @@ class ReplayBag:
     ----------
     path : path
         The bag directory (the one holding ``metadata.yaml``).
+    skip_damaged : bool
+        False (default): every chunk is checked (CRC32) before anything plays and a damaged
+        bag is refused with a one-line error naming the span. True: damaged chunks are
+        skipped as they come (a gap in the replay), each passed to ``on_damage`` and kept
+        in :attr:`damaged`.
+    on_damage : callable, optional
+        Called with each skipped :class:`srm_stand.integrity.DamagedSpan`.
 
     Raises
     ------
     ReplayError
-        The bag cannot be opened or holds no message.
+        The bag cannot be opened, is damaged (without ``skip_damaged``), or holds no message.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, skip_damaged: bool = False,
+                 on_damage: Callable[[Any], None] | None = None) -> None:
+        from srm_stand.integrity import damage_message, damaged_chunks
+
         self.path = Path(path)
+        self.skip_damaged = skip_damaged
+        self.damaged: list[Any] = []
+        self._on_damage_cb = on_damage
         try:
             self._reader = open_reader(self.path)
         except Exception as exc:
             raise ReplayError(str(exc)) from None
+        if not skip_damaged:
+            spans = damaged_chunks(self._reader)
+            if spans:
+                origin = self._reader.start_time if self._reader.message_count else None
+                self._reader.close()
+                raise ReplayError(damage_message(self.path, spans, origin))
         conns = list(self._reader.connections)
         self.topics: dict[str, TopicInfo] = {}
         for conn in conns:
@@ -202,8 +221,16 @@ class ReplayBag:
         the bag is.
         """
         wanted = self.topics if topics is None else topics
+        on_damage = self._skipped if self.skip_damaged else None
         return (BagMessage(conn.topic, ts, raw)
-                for conn, ts, raw in iter_raw(self._reader, wanted, start_ns=start_ns, stop_ns=stop_ns))
+                for conn, ts, raw in iter_raw(self._reader, wanted, start_ns=start_ns, stop_ns=stop_ns,
+                                              on_damage=on_damage))
+
+    def _skipped(self, span: Any) -> None:
+        if span not in self.damaged:
+            self.damaged.append(span)
+        if self._on_damage_cb is not None:
+            self._on_damage_cb(span)
 
 
 def decode_block(raw: bytes) -> Block:
