@@ -58,6 +58,7 @@ __all__ = [
     'check_summary',
     'checked_messages',
     'damage_message',
+    'damaged_chunks',
     'diagnose_unopenable',
     'record_main',
     'recover_main',
@@ -1359,3 +1360,31 @@ def record_main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--no-backup', action='store_true', help='do not keep NAME.mcap.orig')
     ns = parser.parse_args(own)
     return recover_main(ns.recover, backup=not ns.no_backup)
+
+
+def damaged_chunks(reader: Any) -> list[DamagedSpan]:
+    """Every chunk of every MCAP storage of an open rosbags reader that fails its checks
+    (indexed offset, header, decompression, CRC32); messages are not decoded. A pre-check for
+    readers that must not publish anything from a damaged bag (replay)."""
+    out: list[DamagedSpan] = []
+    for storage in getattr(getattr(reader, 'storage', None), 'storages', None) or []:
+        if not hasattr(storage, 'chunks'):
+            continue
+        path = Path(storage.path)
+        with _Mapped(path) as mm:
+            size = len(mm)
+            for info in storage.chunks:
+                pos = info.chunk_start_offset
+                try:
+                    if pos + 9 > size or mm[pos] != OP_CHUNK:
+                        raise _BadRecordError('no chunk at its indexed offset')
+                    head = _chunk_head(mm, pos, size)
+                    if head.start_ns != info.message_start_time or head.end_ns != info.message_end_time:
+                        raise _BadRecordError('chunk header does not match the chunk index')
+                    _load_chunk(mm, head)
+                except (_BadRecordError, struct.error) as exc:
+                    reason = exc.reason if isinstance(exc, _BadRecordError) else 'record unreadable'
+                    out.append(DamagedSpan(str(path), pos, min(size, pos + info.chunk_length), reason,
+                                           info.message_start_time, info.message_end_time,
+                                           sum(info.channel_count.values())))
+    return out
