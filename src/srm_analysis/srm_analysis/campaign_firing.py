@@ -29,9 +29,11 @@ Quantities (t = 0 at the first pressure sample):
 * **flight range** ``range_<el>deg`` (m) at the standard elevations (45 and 20 deg, as the
   paper's Figs. 25-26) from the recorded thrust (:func:`srm_flight.cli.fly`, rocket r127).
 
-Verification: the whole bag is decoded (every SampleBlock of ``/stand/pressure/block`` and
-``/stand/thrust/block``); a read error makes the firing ``damaged``, index gaps make it
-``gaps`` (listed, kept out of the fits).
+Verification: :func:`srm_stand.integrity.verify_bag` (``srm verify``: every chunk CRC, record
+length and message decode) when srm_stand has it, then the whole bag is decoded (every
+SampleBlock of ``/stand/pressure/block`` and ``/stand/thrust/block``); damage or a read
+error makes the firing ``damaged``, index gaps make it ``gaps`` (listed, kept out of the
+fits).
 """
 
 from __future__ import annotations
@@ -107,6 +109,29 @@ def verify_bag(path: str | Path) -> dict[str, Any]:
     from srm_stand.errors import BagError
 
     out: dict[str, Any] = {'verify_method': 'full decode', 'channels': {}, 'firing': None}
+    try:
+        from srm_stand.integrity import verify_bag as _integrity_verify
+    except ImportError:  # an srm_stand without srm verify: the full decode below is the check
+        _integrity_verify = None
+    if _integrity_verify is not None:
+        out['verify_method'] = 'srm verify + full decode'
+        try:
+            check = _integrity_verify(path)
+        except BagError as exc:
+            out['verify'], out['verify_detail'] = 'damaged', str(exc)
+            return out
+        except Exception as exc:  # the verifier must not stop the campaign either
+            out['verify'] = 'damaged'
+            out['verify_detail'] = f'{path}: srm verify failed ({type(exc).__name__}: {exc})'.splitlines()[0]
+            return out
+        if not check.ok:
+            spans = check.spans
+            out['verify'] = 'damaged'
+            out['verify_detail'] = (
+                f'{path}: DAMAGED, {len(spans)} damaged range(s): {spans[0].describe(check.origin_ns)}'
+                + (' ...' if len(spans) > 1 else '')
+            )
+            return out
     try:
         out['channels'] = read_channels(path)
     except BagError as exc:
