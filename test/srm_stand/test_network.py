@@ -210,3 +210,74 @@ def test_default_graph_listens_on_loopback_only(tmp_path: Path) -> None:
         assert not outside, f'{name} has sockets beyond loopback: {outside}'
     assert set(seen) >= {'srm_stand.replay_node', 'srm_stand.recorder_node', 'srm_analysis.analysis_node',
                          'srm_flight.flight_node', 'srm_stand.foxglove_bridge_node'}
+
+
+# ---------------------------------------------------------------------------------------------
+# the discovery server: srm discovery-server and the start-up probe
+# ---------------------------------------------------------------------------------------------
+
+
+def _srm(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, '-m', 'srm_stand.cli', *args], check=False, capture_output=True,
+                          text=True, timeout=30)
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(('127.0.0.1', 0))
+        return int(s.getsockname()[1])
+
+
+def test_discovery_server_probe_and_command() -> None:
+    """`srm discovery-server` runs the wheel's fast-discovery-server; the probe gets its answer,
+    and reports a port where nothing listens in one line."""
+    port = _free_udp_port()
+    with pytest.raises(NetworkError, match=rf'discovery server 127.0.0.1:{port}: nothing listens there '
+                       rf'\(start it with srm discovery-server --listen 127.0.0.1 --port {port}\)'):
+        network.check_discovery_server('127.0.0.1', port)
+    proc = subprocess.Popen([sys.executable, '-m', 'srm_stand.cli', 'discovery-server', '--port', str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert proc.stdout is not None
+        first = proc.stdout.readline()
+        assert f'listening on 127.0.0.1:{port}' in first
+        t_end = time.monotonic() + 10
+        while True:  # the server binds its port shortly after the banner
+            try:
+                assert network.check_discovery_server('127.0.0.1', port, timeout=1.0) < 1.0
+                break
+            except NetworkError:
+                if time.monotonic() > t_end:
+                    raise
+                time.sleep(0.2)
+        # a second server on the same address and port: one line, exit 2
+        again = _srm('discovery-server', '--port', str(port))
+        assert again.returncode == 2
+        assert again.stderr.strip() == (f'srm discovery-server: error: --listen 127.0.0.1:{port}: '
+                                        'cannot bind (Address already in use)')
+    finally:
+        proc.send_signal(2)
+        assert proc.wait(timeout=10) == 0
+
+
+def test_discovery_server_bad_listen() -> None:
+    res = _srm('discovery-server', '--listen', 'nowhere.invalid')
+    assert res.returncode == 2
+    assert res.stderr.strip() == ("srm discovery-server: error: --listen 'nowhere.invalid': "
+                                  'not an IPv4 address or a known host name')
+
+
+@pytest.mark.ros
+def test_node_refuses_unreachable_discovery_server(tmp_path: Path) -> None:
+    """A node started alone in lab mode with no server there: one line naming the address, a
+    non-zero exit, before it joins DDS (no recording is created)."""
+    port = _free_udp_port()
+    env = dict(os.environ, SRM_NETWORK='lab', SRM_DISCOVERY_SERVER=f'127.0.0.1:{port}')
+    res = subprocess.run([sys.executable, '-m', 'srm_stand.recorder_node', '--ros-args', '-p',
+                          f'output:={tmp_path / "rec"}', '-p', 'all_topics:=true'],
+                         check=False, capture_output=True, text=True, env=env, timeout=60)
+    assert res.returncode != 0, res.stdout + res.stderr
+    assert res.stderr.strip().splitlines()[-1].endswith(
+        f': discovery server 127.0.0.1:{port}: nothing listens there '
+        f'(start it with srm discovery-server --listen 127.0.0.1 --port {port})')
+    assert not (tmp_path / 'rec').exists()

@@ -12,6 +12,9 @@ of ros2/demos do):
 * a single-threaded executor spun in 0.1 s steps until the flag is set, the node says it
   is done (:attr:`GraphNode.done`) or the context is shut down;
 * :meth:`GraphNode.on_shutdown`, ``destroy_node``, ``rclpy.try_shutdown``;
+* before ``rclpy.init``, :func:`srm_stand.network.configure_process` applies the network
+  mode (``SRM_NETWORK``: local by default, every DDS socket on loopback) and DDS Security
+  (``SRM_SECURITY``); unusable settings stop the node with one line, before it joins DDS;
 * bad input (the node's error classes, rclpy parameter errors, bad ``--ros-args``) is one
   line on stderr and a non-zero exit code, never a traceback; neither is Ctrl-C.
 
@@ -39,6 +42,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from srm_stand.errors import NetworkError, SecurityError
+from srm_stand.network import configure_process
 from srm_stand.topics import Topic
 
 __all__ = ['PARAMETER_ERRORS', 'STOP_SIGNALS', 'GraphNode', 'qos_profile', 'run_node']
@@ -135,6 +140,11 @@ def run_node(factory: Callable[[], GraphNode], *, name: str, ros_args: Sequence[
     previous = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS}
     rc = 0
     try:
+        try:  # network mode (local by default) and DDS Security, before any participant exists
+            configure_process()
+        except (NetworkError, SecurityError) as exc:
+            fail(exc)
+            return error_code
         try:
             rclpy.init(args=[name, *ros_args], signal_handler_options=SignalHandlerOptions.NO)
         except Exception as exc:  # rclpy's RCLInvalidROSArgsError is not exported

@@ -27,6 +27,7 @@ import hashlib
 import ipaddress
 import os
 import socket
+import struct
 import sys
 import tempfile
 from collections.abc import Mapping, MutableMapping, Sequence
@@ -40,13 +41,15 @@ __all__ = [
     'ENV_DISCOVERY_SERVER',
     'ENV_INTERFACE',
     'ENV_NETWORK',
+    'ENV_SECURITY',
     'LOCAL_PROFILE_NAME',
     'MODES',
     'NetworkConfig',
     'SocketEntry',
-    'apply_to_process',
+    'check_discovery_server',
     'config_from_env',
     'configure_environment',
+    'configure_process',
     'discovery_server_main',
     'find_discovery_server',
     'interface_towards',
@@ -62,6 +65,9 @@ MODES = ('local', 'lab')
 ENV_NETWORK = 'SRM_NETWORK'
 ENV_DISCOVERY_SERVER = 'SRM_DISCOVERY_SERVER'
 ENV_INTERFACE = 'SRM_NETWORK_INTERFACE'
+ENV_SECURITY = 'SRM_SECURITY'
+#: set once the discovery server answered, so that the launcher's children do not probe again
+_PROBED_ENV = 'SRM_DISCOVERY_SERVER_CHECKED'
 #: Fast DDS's default discovery server port (``fast-discovery-server -p``).
 DEFAULT_DISCOVERY_PORT = 11811
 LOCAL_PROFILE_NAME = 'fastdds_local.xml'
@@ -152,6 +158,92 @@ def interface_towards(address: str) -> str:
             raise NetworkError(f'discovery server {address}: no route from this host '
                                f'({exc.strerror})') from None
         return str(sock.getsockname()[0])
+
+
+def _rtps_param(pid: int, value: bytes) -> bytes:
+    value += b'\0' * (-len(value) % 4)
+    return struct.pack('<HH', pid, len(value)) + value
+
+
+def _rtps_locator(ip: str, port: int) -> bytes:
+    return struct.pack('<iI', 1, port) + b'\0' * 12 + socket.inet_aton(ip)  # LOCATOR_KIND_UDPv4
+
+
+def _participant_announcement(prefix: bytes, ip: str, port: int, lease_s: int) -> bytes:
+    """An RTPS message with one SPDP DATA(p): a participant with a metatraffic locator ip:port.
+
+    RTPS 2.2 (OMG formal/14-09-01) sec. 8.3 and 9.4/9.6; Fast DDS's discovery server also
+    needs the writer's sample identity as inline QoS (PID_RELATED_SAMPLE_IDENTITY and its
+    vendor-specific twin 0x800f) to accept a participant it has not seen.
+    """
+    writer = b'\x00\x01\x00\xc2'  # ENTITYID_SPDP_BUILTIN_RTPS_PARTICIPANT_WRITER
+    reader = b'\x00\x01\x00\xc7'  # ENTITYID_SPDP_BUILTIN_RTPS_PARTICIPANT_READER
+    sn = struct.pack('<iI', 0, 1)
+    identity = prefix + writer + sn
+    inline = _rtps_param(0x0083, identity) + _rtps_param(0x800F, identity) + _rtps_param(0x0001, b'')
+    params = [
+        _rtps_param(0x0015, bytes([2, 2])),                    # PID_PROTOCOL_VERSION
+        _rtps_param(0x0016, b'\x01\x0f'),                      # PID_VENDORID (eProsima)
+        _rtps_param(0x0050, prefix + b'\x00\x00\x01\xc1'),     # PID_PARTICIPANT_GUID
+        _rtps_param(0x0032, _rtps_locator(ip, port)),           # PID_METATRAFFIC_UNICAST_LOCATOR
+        _rtps_param(0x0031, _rtps_locator(ip, port)),           # PID_DEFAULT_UNICAST_LOCATOR
+        _rtps_param(0x0002, struct.pack('<iI', lease_s, 0)),    # PID_PARTICIPANT_LEASE_DURATION
+        _rtps_param(0x0058, struct.pack('<I', 0x3)),            # PID_BUILTIN_ENDPOINT_SET: SPDP only
+        _rtps_param(0x0001, b''),                               # PID_SENTINEL
+    ]
+    payload = b'\x00\x03\x00\x00' + b''.join(params)           # PL_CDR_LE
+    body = struct.pack('<HH', 0, 16) + reader + writer + sn + inline + payload
+    header = b'RTPS' + bytes([2, 2]) + b'\x01\x0f' + prefix
+    return header + struct.pack('<BBH', 0x15, 0x07, len(body)) + body  # DATA, flags E|Q|D
+
+
+def check_discovery_server(host: str, port: int, timeout: float = 2.0) -> float:
+    """Check that a Fast DDS discovery server answers on ``host:port``; returns the reply time, s.
+
+    Announces a short-lived participant (2 s lease, no endpoints) with one SPDP DATA(p) to
+    the server, as a client's first message does, and waits for any RTPS reply on the
+    locator it announced. ICMP "port unreachable" (nothing listens there) is reported at once.
+
+    Raises
+    ------
+    NetworkError
+        No route, nothing listening, or no RTPS reply within ``timeout`` s.
+    """
+    import errno
+    import time
+
+    where = f'discovery server {host}:{port}'
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.connect((host, port))
+        except OSError as exc:
+            raise NetworkError(f'{where}: unreachable from this host ({exc.strerror})') from None
+        local_ip = probe.getsockname()[0]
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            sock.bind((local_ip, 0))
+            sock.settimeout(0.1)
+            prefix = b'\x01\x0f' + os.urandom(10)
+            message = _participant_announcement(prefix, local_ip, sock.getsockname()[1], 2)
+            t0 = time.monotonic()
+            next_send = t0
+            while time.monotonic() - t0 < timeout:
+                if time.monotonic() >= next_send:
+                    try:
+                        probe.send(message)  # connected: ICMP errors come back on this socket
+                    except OSError as exc:
+                        if exc.errno == errno.ECONNREFUSED:
+                            raise NetworkError(f'{where}: nothing listens there (start it with srm '
+                                               f'discovery-server --listen {host} --port {port})') from None
+                        raise NetworkError(f'{where}: unreachable ({exc.strerror})') from None
+                    next_send = time.monotonic() + 0.25
+                try:
+                    data = sock.recv(65536)
+                except TimeoutError:
+                    continue
+                if data[:4] == b'RTPS':
+                    return time.monotonic() - t0
+    raise NetworkError(f'{where}: no answer within {timeout:g} s (not running, wrong address, or a '
+                       f'firewall between; UDP {port} must be open)')
 
 
 def config_from_env(env: Mapping[str, str]) -> NetworkConfig:
@@ -286,18 +378,31 @@ def configure_environment(config: NetworkConfig, env: MutableMapping[str, str]) 
     return env
 
 
-def apply_to_process(prog: str) -> bool:
-    """Configure this process's DDS from ``SRM_NETWORK*`` before ``rclpy.init``.
+def configure_process(env: MutableMapping[str, str] | None = None) -> NetworkConfig:
+    """Configure this process's DDS from ``SRM_NETWORK*`` (and ``SRM_SECURITY``) before ``rclpy.init``.
 
-    Prints one line ``PROG: error: ...`` to stderr and returns False when the settings are
-    unusable (the node must then exit with code 2); True otherwise.
+    Every node calls this first (:func:`srm_stand.base_node.run_node`); the launcher calls it
+    for its children. In lab mode the discovery server is probed first (:func:`check_discovery_server`).
+
+    Raises
+    ------
+    NetworkError
+        Unusable network settings or an unreachable discovery server.
+    SecurityError
+        ``SRM_SECURITY`` names an unusable keystore, or this Fast DDS has no security plugins.
     """
-    try:
-        configure_environment(config_from_env(os.environ), os.environ)
-    except NetworkError as exc:
-        print(f'{prog}: error: {exc}', file=sys.stderr)
-        return False
-    return True
+    env = os.environ if env is None else env
+    config = config_from_env(env)
+    if config.mode == 'lab' and env.get(_PROBED_ENV) != f'{config.discovery_server}':
+        assert config.discovery_server is not None
+        check_discovery_server(*config.discovery_server)
+        env[_PROBED_ENV] = f'{config.discovery_server}'
+    configure_environment(config, env)
+    if env.get(ENV_SECURITY, '').strip():
+        from srm_stand.security import configure_security
+
+        configure_security(env)
+    return config
 
 
 # ---------------------------------------------------------------------------------------------

@@ -79,6 +79,8 @@ PARAMETERS: dict[str, tuple[Any, str, tuple[float, float] | None]] = {
     'duration': (0.0, 'Play this many seconds of record time; 0 = to the end, s.', (0.0, 1e7)),
     'loop': (False, 'Start over at the window start after its end.', None),
     'start_paused': (False, 'Begin paused (resume with the resume service).', None),
+    'skip_damaged': (False, 'Play around damaged chunks of the bag (each a gap, logged) instead of refusing '
+                     'a damaged bag (srm verify / srm record --recover).', None),
     'topics': ([], 'Bag topics to play (empty = all).', None),
     'exclude_topics': ([], 'Bag topics not to play.', None),
     'remap': ([], "Bag topic renames, 'from:=to' each (--ros-args -r also works).", None),
@@ -127,7 +129,7 @@ class ReplayNode(GraphNode):
         p = self._params = {name: self._value(name) for name in PARAMETERS}
         if not p['bag']:
             raise ReplayError("parameter 'bag': no bag given (-p bag:=PATH)")
-        self.bag = ReplayBag(p['bag'])
+        self.bag = ReplayBag(p['bag'], skip_damaged=p['skip_damaged'], on_damage=self._skipped_damage)
         self.finished = self.done  # set when playback ended (the spin loop then stops)
         self._stop = threading.Event()
         self._cond = threading.Condition()
@@ -144,6 +146,11 @@ class ReplayNode(GraphNode):
         self._pending: list[tuple[str, Any]] = []
         self._fluid, self._wrench = FluidPressure(), WrenchStamped()
         self._thread = threading.Thread(target=self._run_safe, name='replay-timing', daemon=True)
+
+    def _skipped_damage(self, span: Any) -> None:
+        """skip_damaged: say which damaged span the replay jumps over."""
+        self.get_logger().warning(f'{self._params["bag"]}: skipping damaged data: '
+                                  f'{span.describe(self.bag.start_ns if hasattr(self, "bag") else None)}')
 
     # -- set-up ------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
@@ -597,6 +604,7 @@ def _parse_cli(argv: list[str]) -> tuple[list[Any], list[str]]:
     parser.add_argument('--duration', type=float, help='playback duration, s (0 = to the end)')
     parser.add_argument('--loop', action='store_true', help='loop')
     parser.add_argument('--start-paused', action='store_true', help='start paused')
+    parser.add_argument('--skip-damaged', action='store_true', help='play around damaged chunks (logged)')
     args = parser.parse_args(plain)
     overrides = []
     if args.bag:
@@ -605,7 +613,7 @@ def _parse_cli(argv: list[str]) -> tuple[list[Any], list[str]]:
         value = getattr(args, name)
         if value is not None:
             overrides.append(Parameter(name, value=float(value)))
-    for name in ('loop', 'start_paused'):
+    for name in ('loop', 'start_paused', 'skip_damaged'):
         if getattr(args, name):
             overrides.append(Parameter(name, value=True))
     return overrides, ros
