@@ -73,21 +73,21 @@ def parse_temperatures(text: str) -> list[float]:
     """
     text = text.strip()
     try:
-        if ':' in text:
-            parts = [float(v) for v in text.split(':')]
-            if len(parts) != 3:
-                raise ValueError
-            start, stop, step = parts
-            if not step > 0 or stop < start:
-                raise SyntheticError(f'--temperatures {text!r}: need start <= stop and step > 0')
-            count = math.floor((stop - start) / step + 1e-9) + 1
-            values = [round(start + i * step, 6) for i in range(count)]
-        else:
-            values = [float(v) for v in text.split(',') if v.strip()]
+        parts = [float(v) for v in text.split(':' if ':' in text else ',') if v.strip()]
     except ValueError:
+        parts = []
+    if not parts or (':' in text and len(parts) != 3):
         raise SyntheticError(
             f"--temperatures {text!r}: expected 'T1,T2,...' or 'START:STOP:STEP' in K"
-        ) from None
+        )
+    if ':' in text:
+        start, stop, step = parts
+        if not step > 0 or stop < start:
+            raise SyntheticError(f'--temperatures {text!r}: need start <= stop and step > 0')
+        count = math.floor((stop - start) / step + 1e-9) + 1
+        values = [round(start + i * step, 6) for i in range(count)]
+    else:
+        values = parts
     if not values:
         raise SyntheticError('--temperatures: no temperature given')
     for v in values:
