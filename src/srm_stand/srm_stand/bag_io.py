@@ -611,6 +611,8 @@ def info_main(argv: Sequence[str] | None = None) -> int:
         print(f'duration: {reader.duration / 1e9:.3f} s   messages: {reader.message_count}')
         for conn in sorted(reader.connections, key=lambda c: c.topic):
             print(f'  {conn.topic:<32} {conn.msgtype:<40} {conn.msgcount:>8}')
+        print(f"integrity: not verified (these counts come from the index); 'srm verify {args.bag}' "
+              'checks every chunk CRC, record and message')
     finally:
         reader.close()
     return 0

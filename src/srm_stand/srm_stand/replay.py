@@ -185,7 +185,9 @@ class ReplayBag:
             self.topics[conn.topic] = TopicInfo(conn.topic, normalize_type(conn.msgtype), count, rel, tl)
         if not self._reader.message_count:
             self._reader.close()
-            raise ReplayError(f'{self.path}: bag holds no message')
+            raise ReplayError(f'{self.path}: bag holds no message (a recording stopped before its '
+                              f"first chunk was written has nothing to replay; 'srm info {self.path}' "
+                              'lists its topics)')
         self.start_ns = int(self._reader.start_time)
         # rosbags reports end_time as last log time + 1 ns.
         self.end_ns = int(self._reader.end_time) - 1
