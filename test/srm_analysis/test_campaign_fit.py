@@ -77,8 +77,14 @@ def test_fewer_than_three_temperatures_give_no_interval(campaign: list[dict]):
 
 
 def test_n_fitted_when_the_campaign_spans_several_kn(tmp_path: Path):
-    rows = _rows(tmp_path, temperatures=[243.0, 283.0, 313.0], propellants=['dbp01'], seed=700,
-                 kn=[300.0, 370.0], motor_dir=tmp_path / '.motors')
+    rows = _rows(
+        tmp_path,
+        temperatures=[243.0, 283.0, 313.0],
+        propellants=['dbp01'],
+        seed=700,
+        kn=[300.0, 370.0],
+        motor_dir=tmp_path / '.motors',
+    )
     (f,) = fit_sensitivity(rows)[0]
     assert f.kn_values == [300.0, 370.0] and f.n_source == 'fitted'
     n_file = float(load_yaml('propellants', 'dbp01')['burning_rate']['n'])
@@ -94,8 +100,9 @@ def test_groups_are_never_fitted_together(campaign: list[dict], tmp_path: Path):
     motor['nozzle']['kn_initial'] = 300.0
     path = tmp_path / 'sprm01b.yaml'
     path.write_text(yaml.safe_dump(motor))
-    other = _rows(tmp_path / 'b', temperatures=[253.0, 303.0, 323.0], propellants=['dbp01'], motor=str(path),
-                  seed=900)
+    other = _rows(
+        tmp_path / 'b', temperatures=[253.0, 303.0, 323.0], propellants=['dbp01'], motor=str(path), seed=900
+    )
     assert {r['motor'] for r in other} == {'sprm01b'}
     fits, _ = fit_sensitivity(campaign + other)
     by = {(f.motor, f.propellant): f for f in fits}

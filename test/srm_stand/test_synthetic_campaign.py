@@ -35,8 +35,13 @@ def test_zones_follow_the_papers_observations():
 
 
 def test_scenarios_seeds_and_kn_variants(tmp_path: Path):
-    plans = campaign_scenarios(temperatures=[233.0, 313.0], propellants=['dbp01', 'dbp02'], repeats=2,
-                               kn=[300.0, 335.14], motor_dir=tmp_path / '.motors')
+    plans = campaign_scenarios(
+        temperatures=[233.0, 313.0],
+        propellants=['dbp01', 'dbp02'],
+        repeats=2,
+        kn=[300.0, 335.14],
+        motor_dir=tmp_path / '.motors',
+    )
     assert len(plans) == 2 * 2 * 2 * 2
     assert len({p.name for p in plans}) == len(plans)
     assert len({p.scenario['seed'] for p in plans}) == len(plans)
@@ -50,8 +55,24 @@ def test_scenarios_seeds_and_kn_variants(tmp_path: Path):
 
 def test_generate_campaign_command(tmp_path: Path, capsys):
     out = tmp_path / 'camp'
-    assert main(['--campaign', '--out', str(out), '--temperatures', '233,313', '--propellants', 'dbp02',
-                 '--sample-rate', '10000', '-j', '1']) == 0
+    assert (
+        main(
+            [
+                '--campaign',
+                '--out',
+                str(out),
+                '--temperatures',
+                '233,313',
+                '--propellants',
+                'dbp02',
+                '--sample-rate',
+                '10000',
+                '-j',
+                '1',
+            ]
+        )
+        == 0
+    )
     bags = sorted(p for p in out.iterdir() if not p.name.startswith('.'))
     assert [b.name for b in bags] == ['sprm01_dbp02_233K_r00', 'sprm01_dbp02_313K_r00']
     firing = read_firing_info(bags[1])
@@ -62,8 +83,24 @@ def test_generate_campaign_command(tmp_path: Path, capsys):
     assert yaml.safe_load(firing.definition_yaml)['propellant']['burning_rate']['sigma_p'] == 0.0028
     assert (out / '.scenarios' / 'sprm01_dbp02_313K_r00.yaml').is_file()
     # an existing bag is not replaced without --force
-    assert main(['--campaign', '--out', str(out), '--temperatures', '233', '--propellants', 'dbp02',
-                 '--sample-rate', '10000', '-j', '1']) == 1
+    assert (
+        main(
+            [
+                '--campaign',
+                '--out',
+                str(out),
+                '--temperatures',
+                '233',
+                '--propellants',
+                'dbp02',
+                '--sample-rate',
+                '10000',
+                '-j',
+                '1',
+            ]
+        )
+        == 1
+    )
     assert 'bag exists (use --force to replace it)' in capsys.readouterr().err
     # a campaign never goes into the shipped bags/
     assert main(['--campaign']) == 2

@@ -205,11 +205,14 @@ def _smoothed(
 def action_time(t: np.ndarray, p_mean: np.ndarray, *, fraction: float = 0.1) -> tuple[float, float]:
     """(start, end), s: first rise above and last fall below ``fraction`` of the peak of ``p_mean``.
 
-    Crossings are interpolated linearly; (nan, nan) when the curve never rises.
+    Crossings are interpolated linearly; (nan, nan) when the curve never rises above 0.
     """
     if p_mean.size < 2 or not np.isfinite(p_mean).any():
         return _NAN, _NAN
-    level = fraction * float(np.nanmax(p_mean))
+    peak = float(np.nanmax(p_mean))
+    if not peak > 0:
+        return _NAN, _NAN
+    level = fraction * peak
     above = np.flatnonzero(p_mean >= level)
     if above.size == 0:
         return _NAN, _NAN

@@ -1,0 +1,156 @@
+"""The per-firing campaign task: a good firing's row, and a row with the reason for each bad bag."""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from srm_analysis.campaign_firing import action_time, plateau_pressure, summarise_firing
+from srm_stand import ballistics
+from srm_stand.bag_io import Channel, FiringInfo, read_channels, write_canonical_bag
+from srm_stand.synthetic_campaign import campaign_scenarios, write_campaign
+
+ROOT = Path(__file__).resolve().parents[2]
+EXTERNAL = ROOT.parent / 'shared' / 'external' / 'rosbag2'
+
+
+@pytest.fixture(scope='module')
+def firings(tmp_path_factory) -> dict[str, Path]:
+    out = tmp_path_factory.mktemp('firings')
+    plans = campaign_scenarios(temperatures=[233.0, 288.0], propellants=['dbp01'], seed=300)
+    bags, errors = write_campaign(plans, out, jobs=1)
+    assert not errors
+    return {b.name: b for b in bags}
+
+
+def test_row_of_a_violent_firing(firings: dict[str, Path]):
+    bag = firings['sprm01_dbp01_233K_r00']
+    row = summarise_firing(bag)
+    assert row['status'] == 'ok' and row['verify'] == 'ok' and row['reason'] == ''
+    assert (row['motor'], row['propellant'], row['grain_temperature'], row['kn']) == (
+        'sprm01',
+        'dbp01',
+        233.0,
+        335.14,
+    )
+    assert row['verdict'] == 'UNSTABLE' and row['n_events'] >= 1
+    worst = max(row['events'], key=lambda e: e['peak_amplitude_ratio'])
+    f1 = float(
+        ballistics.axial_mode_frequencies(
+            ballistics.load_motor('sprm01'), ballistics.load_propellant('dbp01'), 1
+        )[0]
+    )
+    assert abs(worst['median_frequency'] - f1) < 5.0 and worst['nearest_mode'] == 1
+    assert worst['max_dc_shift_relative'] > 0.1  # the zone's mean-pressure shift
+    # the plateau is the equilibrium pressure with the gas-density term, not the shifted zone
+    p_eq = float(
+        ballistics.equilibrium_pressure(
+            ballistics.load_motor('sprm01'), ballistics.load_propellant('dbp01'), T_i=233.0
+        )
+    )
+    assert abs(row['plateau_pressure'] / p_eq - 1) < 1e-3
+    assert row['peak_pressure'] > 1.2 * row['plateau_pressure']
+    # action time and impulse against the thrust channel / ballistics
+    ch = read_channels(bag)
+    assert 1.0 < row['action_time'] < ch['p_head'].duration
+    thrust = ch['thrust']
+    assert (
+        abs(row['total_impulse'] - np.nansum(thrust.samples) / thrust.sample_rate)
+        < 0.01 * row['total_impulse']
+    )
+    assert row['range_45deg'] > row['range_20deg'] > 1000.0
+
+
+def test_plateau_leaves_out_the_events():
+    t = np.arange(0.025, 2.0, 0.05)  # frame times off the guard edges
+    mean = np.full_like(t, 1e7)
+    mean[(t >= 0.8) & (t <= 1.2)] = 1.3e7  # a shifted zone
+    armed = (t > 0.2) & (t < 1.8)
+    events = [{'start': 0.85, 'end': 1.1, 'detect_start': 0.8, 'detect_end': 1.2}]
+    p, std, n = plateau_pressure(t, mean, armed, events, guard=0.15)
+    assert p == 1e7 and std == 0.0
+    assert n == int(np.sum(armed & ((t < 0.65) | (t > 1.35))))
+    open_event = [{'start': 0.85, 'end': float('nan')}]  # still open at the end of data
+    p2, _, n2 = plateau_pressure(t, mean, armed, open_event, guard=0.15)
+    assert p2 == 1e7 and n2 == int(np.sum(armed & (t < 0.7)))
+    p3, std3, n3 = plateau_pressure(t, mean, np.zeros_like(armed), [])
+    assert math.isnan(p3) and math.isnan(std3) and n3 == 0
+
+
+def test_action_time_crossings():
+    t = np.linspace(0.0, 3.0, 3001)
+    p = np.interp(t, [0.0, 0.5, 1.0, 2.0, 2.5, 3.0], [0.0, 0.0, 1e7, 1e7, 0.0, 0.0])
+    start, end = action_time(t, p)
+    assert abs(start - 0.55) < 1e-9 and abs(end - 2.45) < 1e-9
+    assert all(math.isnan(v) for v in action_time(t, np.zeros_like(t)))
+
+
+def _pressure(samples: np.ndarray, quantity: str = 'pressure') -> Channel:
+    return Channel(
+        sensor_id='p_head' if quantity == 'pressure' else 'thrust',
+        frame_id='x',
+        quantity=quantity,
+        unit='Pa' if quantity == 'pressure' else 'N',
+        sample_rate=10000.0,
+        t0_ns=10**18,
+        samples=samples,
+    )
+
+
+def test_bad_bags_give_a_row_with_the_reason(firings: dict[str, Path], tmp_path: Path):
+    good = firings['sprm01_dbp01_288K_r00']
+    cut = tmp_path / 'cut'
+    shutil.copytree(good, cut)
+    (mcap,) = cut.glob('*.mcap')
+    os.truncate(mcap, mcap.stat().st_size // 2)
+    row = summarise_firing(cut, elevations=())
+    assert row['status'] == 'damaged' and row['verify'] == 'damaged'
+    assert row['reason'].startswith(f'{cut}: DAMAGED') and 'cut' in row['reason']
+
+    flipped = tmp_path / 'flipped'
+    shutil.copytree(good, flipped)
+    (mcap,) = flipped.glob('*.mcap')
+    data = bytearray(mcap.read_bytes())
+    data[len(data) // 2] ^= 0xFF  # inside a chunk: its CRC no longer matches
+    mcap.write_bytes(bytes(data))
+    row = summarise_firing(flipped, elevations=())
+    assert row['status'] == 'damaged' and 'DAMAGED' in row['reason']
+
+    cold = write_canonical_bag(
+        tmp_path / 'cold',
+        [_pressure(np.full(20000, 1.013e5))],
+        firing=FiringInfo(motor='sprm01', propellant='dbp01', grain_temperature=288.0),
+    )
+    row = summarise_firing(cold, elevations=())
+    assert row['status'] == 'not_a_firing'
+    assert 'not a firing: pressure never reaches' in row['reason']
+
+    thrust_only = write_canonical_bag(tmp_path / 'thrust', [_pressure(np.full(5000, 10.0), 'force')])
+    row = summarise_firing(thrust_only, elevations=())
+    assert row['status'] == 'not_a_firing' and row['reason'].endswith(
+        'no pressure channel on /stand/pressure/block'
+    )
+
+    row = summarise_firing(tmp_path / 'missing', elevations=())
+    assert row['status'] == 'damaged' and row['reason'] == f'{tmp_path / "missing"}: bag not found'
+
+    # no /stand/firing: analysed, but motor, propellant and T_i unknown (it cannot enter a fit)
+    p = read_channels(good)['p_head']
+    anonymous = write_canonical_bag(tmp_path / 'anonymous', [p])
+    row = summarise_firing(anonymous, elevations=())
+    assert row['status'] == 'ok' and row['motor'] == '' and math.isnan(row['grain_temperature'])
+    assert any('no /stand/firing' in n for n in row['notes'])
+    assert math.isfinite(row['plateau_pressure'])
+
+
+@pytest.mark.skipif(not EXTERNAL.is_dir(), reason='../shared/external/rosbag2 not present (CI provides it)')
+def test_real_rosbag2_bags_of_other_data_are_listed():
+    for name in ('talker_mcap', 'talker_sqlite3'):
+        row = summarise_firing(EXTERNAL / name, elevations=())
+        assert row['status'] == 'empty', row
+        assert 'no srm_interfaces/msg/SampleBlock' in row['reason']
