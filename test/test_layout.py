@@ -29,5 +29,5 @@ def test_plain_module_does_not_import_rclpy(path: Path) -> None:
 def test_there_are_plain_modules_and_nodes() -> None:
     assert len(PLAIN) > 20
     nodes = sorted(p.name for p in SRC.glob('srm_*/srm_*/*_node.py'))
-    assert nodes == ['analysis_node.py', 'base_node.py', 'flight_node.py', 'foxglove_bridge_node.py',
-                     'recorder_node.py', 'replay_node.py']
+    assert nodes == ['acquire_node.py', 'analysis_node.py', 'base_node.py', 'flight_node.py',
+                     'foxglove_bridge_node.py', 'recorder_node.py', 'replay_node.py']

@@ -28,7 +28,7 @@ from srm_stand.daq.protocol import (
 )
 from srm_stand.errors import DaqProtocolError
 
-DOC = Path(__file__).resolve().parents[2] / 'docs' / 'daq-protocol.md'
+DOC = Path(__file__).resolve().parents[3] / 'docs' / 'daq-protocol.md'
 CHANS = (
     ChannelSpec('p_head', 'pressure', 'Pa', 20000.0, dtype='int16', scale=305.17578125, frame_id='head_end'),
     ChannelSpec('p_aft', 'pressure', 'Pa', 20000.0, dtype='int32', scale=0.5, offset=101325.0),

@@ -180,6 +180,9 @@ class TcpReceiver(_Base):
         self.port = self._srv.getsockname()[1]
         self._lock = threading.Lock()
         self._active: tuple[int, socket.socket, str] | None = None  # (session_id, conn, peer)
+        self._done: dict[int, threading.Event] = {}
+        #: a reconnecting session waits this long for its old connection to drain, s
+        self.takeover_wait = 1.0
         self.connections = 0
 
     @property
@@ -225,6 +228,14 @@ class TcpReceiver(_Base):
             self._threads = [x for x in self._threads if x.is_alive()] + [t]
 
     def _serve(self, conn: socket.socket, peer: str) -> None:
+        done = self._done[id(conn)] = threading.Event()
+        try:
+            self._serve_conn(conn, peer)
+        finally:
+            done.set()
+            self._done.pop(id(conn), None)
+
+    def _serve_conn(self, conn: socket.socket, peer: str) -> None:
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         conn.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         session: int | None = None
@@ -267,9 +278,17 @@ class TcpReceiver(_Base):
                     self.notice('warn', f'{peer}: {msg}')
                     _close(conn)
                     return
-                if act is not None:  # reconnect of the streaming session: take over
+                if act is None:
+                    self._active = (first.session_id, conn, peer)
+            if act is not None:
+                # Reconnect of the streaming session: let the old connection deliver what it still
+                # holds (a sender that closed it), or cut it after takeover_wait (a dead half-open one).
+                done = self._done.get(id(act[1]))
+                if done is not None and not done.wait(self.takeover_wait):
                     _close(act[1])
-                self._active = (first.session_id, conn, peer)
+                    done.wait(2.0)
+                with self._lock:
+                    self._active = (first.session_id, conn, peer)
             session, channels = first.session_id, first.channels
             self.queue.put('hello', (first, peer), 64, stop=self._stop)
             conn.settimeout(self.idle_timeout)

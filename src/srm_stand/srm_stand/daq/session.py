@@ -193,6 +193,9 @@ class Assembler:
         self._next_seq = 0
         self._restart: tuple[int, int | None] | None = None  # (wall ns of last data, daq ns of expected)
         self._last_data_wall = 0
+        self._peer = ''
+        self._reconnected = False
+        self._pending_lost = 0
         self.frames = 0
         self.frames_lost = 0
         self.frames_duplicate = 0
@@ -214,6 +217,13 @@ class Assembler:
         same_firing = self._hello is not None and _firing_key(hello) == _firing_key(self._hello)
         if same_session and same_chans:
             # UDP repeats HELLO; a TCP reconnect resumes: the sequence continues from the sender's count.
+            if hello.sequence > self._next_seq:
+                self._pending_lost += hello.sequence - self._next_seq
+                self.frames_lost += hello.sequence - self._next_seq
+            self._next_seq = max(self._next_seq, hello.sequence + 1)
+            if peer and peer != self._peer:
+                self._reconnected = True
+                self._peer = peer
             return out
         out.extend(self.flush())
         if self._hello is not None and same_chans and same_firing:
@@ -241,6 +251,9 @@ class Assembler:
                 )
             out.append(self._new_record(hello))
         self._hello = hello
+        self._peer = peer
+        self._reconnected = False
+        self._pending_lost = 0
         self.session_id = hello.session_id
         self._next_seq = hello.sequence + 1
         self.sessions += 1
@@ -272,12 +285,13 @@ class Assembler:
             raise DaqProtocolError(f'DATA for session {data.session_id:#x} without its HELLO')
         out: list[Event] = []
         seq = data.sequence
-        lost_frames = 0
+        lost_frames, self._pending_lost = self._pending_lost, 0
+        reconnected, self._reconnected = self._reconnected, False
         if seq < self._next_seq:
             self.frames_duplicate += 1
         elif seq > self._next_seq:
-            lost_frames = seq - self._next_seq
-            self.frames_lost += lost_frames
+            lost_frames += seq - self._next_seq
+            self.frames_lost += seq - self._next_seq
         self._next_seq = max(self._next_seq, seq + 1)
         self.frames += 1
         now = self._clock()
@@ -304,7 +318,7 @@ class Assembler:
                         f'({missing / c.spec.sample_rate:.0f} s, more than {MAX_GAP_S:g} s)'
                     )
                 out.extend(self._flush_chan(c))
-                reason = 'lost frames' if lost_frames else 'index jump'
+                reason = 'reconnect' if reconnected else 'lost frames' if lost_frames else 'index jump'
                 out.append(self._gap(c, missing, reason, lost_frames))
             if sec.daq_time_ns != NO_TIME:
                 c.t_ref_ns, c.t_ref_index = int(sec.daq_time_ns), first
