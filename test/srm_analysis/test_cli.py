@@ -32,7 +32,7 @@ def test_json_summary(bag, tmp_path, capsys):
     assert printed == written
     s = written['sensors']['p_head']
     assert len(s['events']) == 1 and s['events'][0]['level_name'] == 'PERTURBED'
-    assert s['zones'][0]['nearest_mode'] == 1
+    assert s['zones'][0]['nearest_mode'] == 1 and s['zones'][0]['mode_kind'] == 'axial'
     assert written['reference']['kind'] == 'model'
     assert written['predicted_modes'][0] == pytest.approx(259.7, abs=0.1)
     assert written['firing']['scenario'] == 'test_zone'

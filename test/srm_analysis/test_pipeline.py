@@ -178,8 +178,9 @@ def test_sample_rate_change_restarts_at_the_new_rate(ch):
         for n in res.notices
     )
     late = [s for s in res.statuses if s.frame_index >= 0 and s.sample_rate == 10000.0]
-    assert late and late[0].bin_spacing == pytest.approx(10000 / 4096)
-    assert late[0].time == pytest.approx((10000 + 2048) / 10000)
+    # the window is a duration (204.8 ms): the same 4.88 Hz bins at the new rate
+    assert late and late[0].bin_spacing == pytest.approx(10000 / 2048)
+    assert late[0].time == pytest.approx((10000 + 1024) / 10000)
     assert all(np.isfinite(s.mean_pressure) for s in late)
 
 
@@ -247,7 +248,9 @@ def test_reference_bag_and_errors(tmp_path, ch):
     ('values', 'match'),
     [
         ({'nosuch': 1}, r'unknown analysis parameter\(s\): nosuch'),
-        ({'hop': 0}, r'hop must be an integer'),
+        ({'hop': -1}, r'hop must be an integer in \[0, 4194304\] samples'),
+        ({'window_duration': 0.0}, r'window_duration must be in \[0.001, 60\] s, got 0.0'),
+        ({'hop_duration': 0.5}, r'hop_duration must be in \[0.0001 s, window 0.2048 s\], got 0.5'),
         ({'band_low': 2000.0}, r'band_low/band_high must satisfy 0 <= low < high'),
         ({'smoothing_mode': 'x'}, r"smoothing_mode must be 'centred' or 'causal', got 'x'"),
         ({'valid_min': 1e9}, r'valid_min must be below valid_max'),
@@ -262,15 +265,22 @@ def test_config_errors(values, match):
         AnalysisConfig.from_mapping(values)
 
 
-def test_rate_dependent_config_errors():
-    with pytest.raises(
-        AnalysisConfigError, match=r'smoothing_sigma 0.05 s: kernel \(\+-4 sigma\) exceeds the window_length'
-    ):
-        AnalysisConfig(smoothing_sigma=0.05).validate(FS)
-    with pytest.raises(
-        AnalysisConfigError, match=r'amplitude_window 0.5 s exceeds the window_length 4096 at 20000 Hz'
-    ):
-        AnalysisConfig(amplitude_window=0.5).validate(FS)
+def test_settings_that_cannot_be_met_fall_back_with_a_notice():
+    cfg, notes = AnalysisConfig(smoothing_sigma=0.05, amplitude_window=0.5).for_rate(FS)
+    assert notes == [
+        'smoothing_sigma 0.05 s: kernel (+-4 sigma) exceeds the 0.2048 s window at 20000 Hz; using 0.02559 s',
+        'amplitude_window 0.5 s exceeds the 0.2048 s window at 20000 Hz; using 0.2048 s',
+    ]
+    assert cfg.smoothing_sigma == pytest.approx(2047 / 80000) and cfg.amplitude_window == pytest.approx(0.2048)
+    cfg, notes = AnalysisConfig().for_rate(2000.0)
+    assert notes == [
+        'bandpass_high 1500 Hz is above 0.45 fs at 2000 Hz; using 900 Hz',
+        'band_high 1500 Hz is above 0.45 fs at 2000 Hz; using 900 Hz',
+    ]
+    with pytest.raises(AnalysisConfigError, match=r'bandpass_low 20 Hz is not below 0.45 fs = 13.5 Hz at 30 Hz'):
+        AnalysisConfig().for_rate(30.0)
+    with pytest.raises(AnalysisConfigError, match=r'window 0.001 s is 10 samples at 10000 Hz \(at least 16'):
+        AnalysisConfig(window_duration=0.001, hop_duration=0.0005).for_rate(1e4)
 
 
 def test_causal_smoothing_mode(ch):

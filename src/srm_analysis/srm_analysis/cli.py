@@ -41,6 +41,7 @@ __all__ = [
     'expand_bags',
     'iter_pressure_blocks',
     'load_params_file',
+    'unanalysed_sensors',
 ]
 
 
@@ -86,8 +87,9 @@ class _Chunk:
         self.stamp_ns, self.samples = stamp_ns, samples
 
 
-def iter_pressure_blocks(path: str | Path, *, on_count: Callable[[int], None] | None = None,
-                         damaged: list[Any] | None = None) -> Iterator[Any]:
+def iter_pressure_blocks(
+    path: str | Path, *, on_count: Callable[[int], None] | None = None, damaged: list[Any] | None = None
+) -> Iterator[Any]:
     """SampleBlocks of ``/stand/pressure/block`` in log-time order (``srm_stand.bag_io.Block``).
 
     ``on_count`` is called once with the number of such messages the bag's index announces
@@ -215,11 +217,9 @@ def analyze_bag(
             yield b
 
     blocks = counted(iter_pressure_blocks(path, on_count=start_bar, damaged=damaged))
-    seconds = 64 * cfg.hop if chunk is None else chunk  # None: hops, converted per rate below
+    seconds = 64 * cfg.hop_duration if chunk is None else chunk  # None: 64 hops (3.28 s)
     if seconds > 0:
-        blocks = _coalesce(
-            blocks, seconds=seconds, valid=(cfg.valid_min, cfg.valid_max), in_samples=chunk is None
-        )
+        blocks = _coalesce(blocks, seconds=seconds, valid=(cfg.valid_min, cfg.valid_max))
     fed = 0
     try:
         for b in blocks:
@@ -255,32 +255,107 @@ def analyze_bag(
     return summary
 
 
+def _num(v: Any, fmt: str = '.4g', unit: str = '') -> str:
+    """``v`` formatted, or ``unknown`` (never ``nan`` in text output)."""
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return 'unknown'
+    if not math.isfinite(x):
+        return 'unknown'
+    return f'{x:{fmt}}' + (f' {unit}' if unit else '')
+
+
+_KIND_TEXT = {
+    'axial': 'axial mode k={k} ({fk} Hz predicted)',
+    'bulk': 'bulk / L* oscillation (non-acoustic: below the first axial mode)',
+    'unidentified': 'not an axial mode (between predicted modes)',
+    'unknown': 'mode unknown (no predicted modes)',
+}
+
+
+def _kind(e: dict[str, Any]) -> str:
+    kind = e.get('mode_kind') or 'unknown'
+    return _KIND_TEXT.get(kind, kind).format(
+        k=e.get('nearest_mode'), fk=_num(e.get('nearest_mode_frequency'), '.1f')
+    )
+
+
+def unanalysed_sensors(summary: dict[str, Any]) -> list[str]:
+    """Sensors of a summary that could not be analysed (``'id: reason'``)."""
+    return [
+        f'{sid}: {s.get("status", "")}'
+        for sid, s in summary.get('sensors', {}).items()
+        if not str(s.get('status', 'analysed')).startswith('analysed')
+    ]
+
+
 def _text(summary: dict[str, Any]) -> str:
     lines = [f'bag: {summary["bag"]}']
     f = summary.get('firing')
     if f:
         lines.append(
-            f'firing: {f["scenario"]} motor {f["motor"]} propellant {f["propellant"]} '
-            f'T_i {f["grain_temperature"]:g} K'
+            f'firing: {f["scenario"] or "unknown"} motor {f["motor"] or "unknown"} propellant '
+            f'{f["propellant"] or "unknown"} T_i {_num(f["grain_temperature"], "g", "K")}'
         )
+    src = summary.get('source')
+    if src:
+        lines.append(f'source: {src}')
     ref = summary['reference']
     lines.append(f'reference: {ref["kind"] + " (" + ref["description"] + ")" if ref else "none"}')
+    modes = summary['predicted_modes']
     lines.append(
-        'predicted axial modes: ' + ', '.join(f'{m:.1f}' for m in summary['predicted_modes']) + ' Hz'
+        'predicted axial modes: '
+        + (', '.join(f'{m:.1f}' for m in modes) + ' Hz' if modes else 'none (motor unknown)')
     )
-    for sid, s in summary['sensors'].items():
+    ls = summary.get('l_star')
+    if ls:
         lines.append(
-            f'sensor {sid}: {len(s["events"])} event(s); max p2p/mean {s["max_amplitude_ratio"]:.4f} '
-            f'at {s["max_amplitude_ratio_time"]:.3f} s ({s["max_amplitude_ratio_frequency"]:.1f} Hz); '
-            f'max DC shift {s["max_dc_shift_relative"]:+.4f} ({s["max_dc_shift"]:+.4g} Pa)'
+            f'L* = V_free / A_t: {ls["initial"]:.3g} m at ignition to {ls["final"]:.3g} m at burnout '
+            f'(paper: L* < 150, read in cm = {ls["paper_limit"]:.2g} m; {ls["remark"]})'
+        )
+    for sid, s in summary['sensors'].items():
+        status = s.get('status', 'analysed')
+        if not str(status).startswith('analysed'):
+            lines.append(f'sensor {sid}: NOT ANALYSED ({status.removeprefix("not analysed: ")})')
+            continue
+        st = s.get('settings') or {}
+        lines.append(
+            f'sensor {sid}: {len(s["events"])} event(s); max p2p/mean {_num(s["max_amplitude_ratio"], ".4f")} '
+            f'at {_num(s["max_amplitude_ratio_time"], ".3f", "s")} '
+            f'({_num(s["max_amplitude_ratio_frequency"], ".1f", "Hz")}); '
+            f'max DC shift {_num(s["max_dc_shift_relative"], "+.4f")} '
+            f'({_num(s["max_dc_shift"], "+.4g", "Pa")})'
+        )
+        lines.append(
+            f'  analysed at {_num(s.get("sample_rate"), "g", "Hz")}: window '
+            f'{_num(st.get("window_duration"), ".4g")} s ({st.get("window_length")} samples, '
+            f'{_num(st.get("bin_spacing"), ".3g")} Hz bins), hop {_num(st.get("hop_duration"), ".4g")} s'
         )
         for e in s['events']:
+            edges = 'envelope' if e.get('edge_method') == 'envelope' else 'frames'
             lines.append(
-                f'  event {e["event_id"]}: {e["level_name"]:<9} {e["start"]:7.3f}-{e["end"]:7.3f} s  '
-                f'peak p2p/mean {e["peak_amplitude_ratio"]:.4f} at {e["peak_frequency"]:.1f} Hz '
-                f'(median {e["median_frequency"]:.1f} Hz, mode k={e["nearest_mode"]})  '
-                f'max DC shift {e["max_dc_shift_relative"]:+.4f} ({e["max_dc_shift"]:+.4g} Pa)'
+                f'  event {e["event_id"]}: {e["level_name"]:<9} '
+                f'{_num(e["start"], "7.3f")}-{_num(e["end"], "7.3f")} s '
+                f'({edges}, p2p/mean {_num(e.get("edge_threshold"), "g")})  peak p2p/mean '
+                f'{_num(e["peak_amplitude_ratio"], ".4f")} at {_num(e["peak_frequency"], ".1f", "Hz")} '
+                f'(median {_num(e["median_frequency"], ".1f", "Hz")}): {_kind(e)}'
             )
+            lines.append(
+                f'    growth {_num(e.get("growth_rate"), ".1f", "1/s")}, '
+                f'decay {_num(e.get("decay_rate"), ".1f", "1/s")}, '
+                f'limit cycle p2p/mean {_num(e.get("limit_amplitude_ratio"), ".4f")}, frequency drift '
+                f'{_num(e.get("frequency_drift"), "+.2f", "Hz/s")}; max DC shift '
+                f'{_num(e["max_dc_shift_relative"], "+.4f")} ({_num(e["max_dc_shift"], "+.4g", "Pa")})'
+            )
+            for note in e.get('notes') or []:
+                lines.append(f'    note: {note}')
+        for tr in s.get('mode_tracks') or []:
+            if tr.get('mode_kind') == 'bulk' and tr['end'] - tr['start'] >= 0.1:
+                lines.append(
+                    f'  mode track {_num(tr["start"], ".3f")}-{_num(tr["end"], ".3f")} s at '
+                    f'{_num(tr["mean_frequency"], ".1f", "Hz")}: bulk / L* oscillation'
+                )
         c = s['counts']
         issues = {
             k: v
@@ -289,11 +364,20 @@ def _text(summary: dict[str, Any]) -> str:
         }
         if issues:
             lines.append(f'  input issues: {issues}')
-    for d in summary.get('damaged') or []:
-        a = 'start' if d['start_s'] is None else f'{d["start_s"]:.3f}'
-        b = 'end' if d['end_s'] is None else f'{d["end_s"]:.3f}'
-        lines.append(f'DAMAGED, skipped (a gap): record time {a}-{b} s, '
-                     f'bytes {d["offset"]}-{d["end_offset"]} of {Path(d["file"]).name} ({d["reason"]})')
+        for note in s.get('notes') or []:
+            lines.append(f'  note: {note}')
+    shown: set[str] = set()
+    extra = [
+        n
+        for n in (summary.get('notes') or []) + (summary.get('notices') or [])
+        if not (n in shown or shown.add(n))
+    ]
+    for s in summary['sensors'].values():
+        extra = [n for n in extra if n not in (s.get('notes') or [])]
+    for n in extra[:20]:
+        lines.append(f'notice: {n}')
+    if len(extra) > 20:
+        lines.append(f'notice: ... {len(extra) - 20} more (see --json)')
     return '\n'.join(lines)
 
 
@@ -494,13 +578,20 @@ def analyze_main(argv: Sequence[str] | None = None) -> int:
             print(json.dumps(data, indent=1))
         elif not args.output:
             print(_text(summary))
-        return 0
+        bad = unanalysed_sensors(summary)
+        for b in bad:
+            print(f'srm analyze: {summary["bag"]}: sensor {b}', file=sys.stderr)
+        return 1 if bad else 0
     results = analyze_bags(bags, jobs=args.jobs, progress=show, **options)
     status = 0
     for res in results.values():
         if 'error' in res:
             print(f'srm analyze: {res["error"]}', file=sys.stderr)
             status = 1
+        else:
+            for b in unanalysed_sensors(res):
+                print(f'srm analyze: {res["bag"]}: sensor {b}', file=sys.stderr)
+                status = 1
     data = _jsonable(results)
     if args.output:
         args.output.write_text(json.dumps(data, indent=1) + '\n')

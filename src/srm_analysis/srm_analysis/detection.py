@@ -121,7 +121,14 @@ class DetectionConfig:
 
 @dataclass(slots=True)
 class Event:
-    """One instability zone: from the first frame above threshold to the first below exit.
+    """One instability zone.
+
+    While open, ``start`` is the first frame of the confirmed level change; when it closes
+    the analyzer refines ``start``/``end`` to the threshold crossings of the oscillation's
+    own envelope (``edge_method = 'envelope'``; the frame-based times stay in
+    ``detect_start``/``detect_end``) and adds the growth and decay rates (1/s), limit-cycle
+    amplitude ratio, frequency drift (Hz/s) and what the oscillation is (``mode_kind``:
+    ``'axial'`` mode ``nearest_mode``, ``'bulk'``, ``'unidentified'`` or ``'unknown'``).
 
     Times are record times, s (t = 0 at the record's first sample); frequencies Hz;
     amplitude ratio dimensionless (peak-to-peak / mean); DC shift Pa and relative.
@@ -146,6 +153,19 @@ class Event:
     close_reason: str = ''
     start_stamp_ns: int = 0
     end_stamp_ns: int = 0
+    # refined at close from the oscillation's own envelope (srm_analysis.envelope)
+    detect_start: float = float('nan')
+    detect_end: float = float('nan')
+    edge_method: str = 'frames'
+    edge_threshold: float = float('nan')
+    growth_rate: float = float('nan')
+    growth_model: str = ''
+    decay_rate: float = float('nan')
+    limit_amplitude_ratio: float = float('nan')
+    envelope_frequency: float = float('nan')
+    frequency_drift: float = float('nan')
+    mode_kind: str = 'unknown'
+    notes: list[str] = field(default_factory=list)
     _freqs: list[float] = field(default_factory=list, repr=False)
 
     @property

@@ -24,8 +24,11 @@ import numpy as np
 from srm_analysis.errors import AnalysisConfigError, AnalysisReferenceError
 
 __all__ = [
+    'MODE_KINDS',
     'ModeTracker',
+    'axial_mode_numbers',
     'dominant_mode',
+    'identify_mode',
     'mode_bins',
     'nearest_mode',
     'predicted_axial_modes',
@@ -33,8 +36,10 @@ __all__ = [
 
 _TINY = np.finfo(np.float64).tiny  # log of an empty bin
 
-def predicted_axial_modes(motor: str | Path, propellant: str | Path | None = None, *,
-                          n_modes: int = 6) -> np.ndarray:
+
+def predicted_axial_modes(
+    motor: str | Path, propellant: str | Path | None = None, *, n_modes: int = 6
+) -> np.ndarray:
     """Predicted closed-closed axial modes ``f_k = k a / (2 L)``, k = 1..n_modes, Hz.
 
     ``a`` is the combustion-gas sound speed of the propellant (the motor's own unless
@@ -66,6 +71,47 @@ def nearest_mode(frequency: float, modes: np.ndarray) -> tuple[int, float]:
         return 0, float('nan')
     i = int(np.argmin(np.abs(modes - frequency)))
     return i + 1, float(modes[i])
+
+
+#: what an oscillation is: an axial acoustic mode, a non-acoustic low-frequency (bulk / L*)
+#: oscillation, neither, or unknown (no predicted modes or no frequency)
+MODE_KINDS = ('axial', 'bulk', 'unidentified', 'unknown')
+
+
+def identify_mode(frequency: float, modes: np.ndarray, tolerance: float = 0.15) -> tuple[str, int, float]:
+    """What an oscillation at ``frequency`` (Hz) is, given the predicted axial modes (Hz).
+
+    ``('axial', k, f_k)`` when ``|f - f_k| <= tolerance * f_1`` (the closed-closed estimate
+    ``f_k = k a / (2 L)`` is uncertain by the sound speed and the end corrections: 15 % of
+    ``f_1`` by default, well under the half spacing); ``('bulk', 0, nan)`` below
+    ``(1 - tolerance) f_1``: no acoustic mode of the chamber is that low, it is a bulk
+    (Helmholtz / L*) oscillation of the whole gas volume through the nozzle;
+    ``('unidentified', 0, nan)`` between modes; ``('unknown', 0, nan)`` without modes or
+    frequency.
+    """
+    if modes.size == 0 or not np.isfinite(frequency):
+        return 'unknown', 0, float('nan')
+    f1 = float(modes[0])
+    i = int(np.argmin(np.abs(modes - frequency)))
+    if abs(frequency - modes[i]) <= tolerance * f1:
+        return 'axial', i + 1, float(modes[i])
+    if frequency < (1.0 - tolerance) * f1:
+        return 'bulk', 0, float('nan')
+    return 'unidentified', 0, float('nan')
+
+
+def axial_mode_numbers(
+    freq: np.ndarray, modes: np.ndarray, tolerance: float = 0.15
+) -> tuple[np.ndarray, np.ndarray]:
+    """Vectorised :func:`identify_mode`: ``(k, f_k)`` per frequency, ``(0, nan)`` if not axial."""
+    freq = np.asarray(freq, dtype=np.float64)
+    if modes.size == 0:
+        return np.zeros(freq.shape, dtype=np.int64), np.full(freq.shape, np.nan)
+    ok = np.isfinite(freq)
+    f = np.where(ok, freq, 0.0)
+    mi = np.argmin(np.abs(f[:, None] - modes[None, :]), axis=1)
+    hit = ok & (np.abs(f - modes[mi]) <= tolerance * modes[0])
+    return np.where(hit, mi + 1, 0), np.where(hit, modes[mi], np.nan)
 
 
 def _band_edges(nbins: int, bin_spacing: float, band: tuple[float, float]) -> tuple[int, int]:

@@ -35,6 +35,7 @@ time is its centre sample. Stamps (ns) follow the blocks' header stamps.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field, fields
@@ -53,8 +54,16 @@ from srm_analysis.detection import (
     Detector,
     Event,
 )
+from srm_analysis.envelope import SampleHistory, analyse_event
 from srm_analysis.errors import AnalysisConfigError, AnalysisReferenceError
-from srm_analysis.modes import ModeTracker, dominant_mode, mode_bins, predicted_axial_modes
+from srm_analysis.modes import (
+    ModeTracker,
+    axial_mode_numbers,
+    dominant_mode,
+    identify_mode,
+    mode_bins,
+    predicted_axial_modes,
+)
 from srm_analysis.smoothing import (
     BandPass,
     ModelReference,
@@ -62,6 +71,7 @@ from srm_analysis.smoothing import (
     ReferenceCurve,
     equilibrium_pressure,
     kernel_weights,
+    smooth_series,
 )
 from srm_analysis.spectra import FrameBuffer, StftConfig, StreamingSTFT, windows
 
@@ -73,10 +83,19 @@ _DETECTION = DetectionConfig()
 
 @dataclass(frozen=True, slots=True)
 class AnalysisConfig:
-    """Every analysis setting (names = node parameters). Units: samples, Hz, s, Pa."""
+    """Every analysis setting (names = node parameters). Units: s, Hz, Pa (samples only for the
+    two optional overrides ``window_length`` and ``hop``).
 
-    window_length: int = 4096
-    hop: int = 1024
+    Durations are converted per sensor from its sample rate (:meth:`for_rate`): the defaults
+    give the same physical analysis (204.8 ms Hann frames every 51.2 ms, 4.88 Hz bins) at any
+    rate from 2 kHz to 200 kHz.
+    """
+
+    window_duration: float = 0.2048
+    hop_duration: float = 0.0512
+    frequency_resolution: float = 0.0
+    window_length: int = 0
+    hop: int = 0
     window: str = 'hann'
     detrend: str = 'linear'
     band_low: float = 15.0
@@ -95,6 +114,9 @@ class AnalysisConfig:
     n_modes: int = 6
     mode_tolerance: float = 15.0
     reset_backjump: float = 1.0
+    axial_tolerance: float = 0.15
+    event_history: float = 6.0
+    edge_bandwidth: float = 0.6
     # verdict thresholds: DetectionConfig's defaults (one place, detection.py)
     perturbed_threshold: float = _DETECTION.perturbed_threshold
     unstable_threshold: float = _DETECTION.unstable_threshold
@@ -116,7 +138,7 @@ class AnalysisConfig:
         return cls(**values).validate()
 
     def stft(self) -> StftConfig:
-        """The STFT part."""
+        """The STFT part (of a config resolved for a rate, :meth:`for_rate`)."""
         det = None if self.detrend in ('', 'none', None) else self.detrend
         return StftConfig(nperseg=self.window_length, hop=self.hop, window=self.window, detrend=det)
 
@@ -125,18 +147,46 @@ class AnalysisConfig:
         names = {f.name for f in fields(DetectionConfig)}
         return DetectionConfig(**{n: getattr(self, n) for n in names})
 
+    @property
+    def window_seconds(self) -> float:
+        """Requested STFT window, s (``1 / frequency_resolution`` when that is set)."""
+        return 1.0 / self.frequency_resolution if self.frequency_resolution > 0 else self.window_duration
+
     def validate(self, fs: float | None = None) -> AnalysisConfig:
         """Return self or raise :class:`AnalysisConfigError` naming the parameter.
 
-        With ``fs``, also checks the rate-dependent constraints (kernel and amplitude window
-        inside the STFT window, band edges below Nyquist).
+        With ``fs``, also checks that the settings can be met at that rate
+        (:meth:`for_rate` raises for what no fallback can fix).
         """
         for f in fields(self):
             v = getattr(self, f.name)
             # an infinite window, band edge or tolerance would only fail (OverflowError) at the first block
             if isinstance(v, float) and not math.isfinite(v) and f.name not in ('valid_min', 'valid_max'):
                 raise AnalysisConfigError(f'{f.name} must be finite, got {v!r}')
-        self.stft().validate()
+        if not 1e-3 <= self.window_duration <= 60:
+            raise AnalysisConfigError(
+                f'window_duration must be in [0.001, 60] s, got {self.window_duration!r}'
+            )
+        if not 0 <= self.frequency_resolution <= 1000:
+            raise AnalysisConfigError(
+                f'frequency_resolution must be in [0, 1000] Hz (0: use window_duration), '
+                f'got {self.frequency_resolution!r}'
+            )
+        if not 1e-4 <= self.hop_duration <= self.window_seconds:
+            raise AnalysisConfigError(
+                f'hop_duration must be in [0.0001 s, window {self.window_seconds:g} s], '
+                f'got {self.hop_duration!r}'
+            )
+        for name in ('window_length', 'hop'):
+            v = getattr(self, name)
+            if not isinstance(v, int | np.integer) or isinstance(v, bool) or not 0 <= v <= 1 << 22:
+                raise AnalysisConfigError(
+                    f'{name} must be an integer in [0, 4194304] samples (0: from the duration), got {v!r}'
+                )
+        if self.window_length and self.hop:
+            StftConfig(nperseg=self.window_length, hop=self.hop, window=self.window).validate()
+        if self.detrend not in ('', 'none', None, 'constant', 'linear'):
+            raise AnalysisConfigError(f'detrend must be one of none, constant, linear, got {self.detrend!r}')
         self.detection().validate()
         if not 0 <= self.band_low < self.band_high:
             raise AnalysisConfigError(
@@ -147,6 +197,11 @@ class AnalysisConfig:
             raise AnalysisConfigError(f'lobe_bins must be in [0, 16], got {self.lobe_bins}')
         if not 1 <= self.bandpass_order <= 10:
             raise AnalysisConfigError(f'bandpass_order must be in [1, 10], got {self.bandpass_order}')
+        if not 0 < self.bandpass_low < self.bandpass_high:
+            raise AnalysisConfigError(
+                f'bandpass_low/bandpass_high must satisfy 0 < low < high, got '
+                f'{self.bandpass_low:g}, {self.bandpass_high:g} Hz'
+            )
         if not self.smoothing_sigma > 0:
             raise AnalysisConfigError(f'smoothing_sigma must be positive, got {self.smoothing_sigma!r}')
         if self.smoothing_mode not in ('centred', 'causal'):
@@ -163,24 +218,105 @@ class AnalysisConfig:
             raise AnalysisConfigError(f'n_modes must be in [1, 50], got {self.n_modes}')
         if not self.reset_backjump > 0:
             raise AnalysisConfigError(f'reset_backjump must be positive, got {self.reset_backjump!r}')
+        if not 0 < self.axial_tolerance < 0.5:
+            raise AnalysisConfigError(
+                f'axial_tolerance must be in (0, 0.5) of f_1, got {self.axial_tolerance!r}'
+            )
+        if not 0 <= self.event_history <= 600:
+            raise AnalysisConfigError(f'event_history must be in [0, 600] s, got {self.event_history!r}')
+        if not 0.05 <= self.edge_bandwidth <= 0.9:
+            raise AnalysisConfigError(
+                f'edge_bandwidth must be in [0.05, 0.9] of f, got {self.edge_bandwidth!r}'
+            )
         if fs is not None:
-            n = self.window_length
-            kw = kernel_weights(sigma=self.smoothing_sigma, fs=fs, mode=self.smoothing_mode)
-            need = len(kw) if self.smoothing_mode == 'causal' else len(kw) // 2 * 2 + 1
-            if (self.smoothing_mode == 'centred' and len(kw) // 2 > n // 2 - 1) or need > n:
-                raise AnalysisConfigError(
-                    f'smoothing_sigma {self.smoothing_sigma:g} s: kernel (+-4 sigma) exceeds the '
-                    f'window_length {n} at {fs:g} Hz'
-                )
-            if round(self.amplitude_window * fs) > n:
-                raise AnalysisConfigError(
-                    f'amplitude_window {self.amplitude_window:g} s exceeds the window_length {n} at {fs:g} Hz'
-                )
-            if self.bandpass_low >= min(self.bandpass_high, 0.45 * fs):
-                raise AnalysisConfigError(
-                    f'bandpass_low {self.bandpass_low:g} Hz is not below bandpass_high / 0.45 fs at {fs:g} Hz'
-                )
+            self.for_rate(fs)
         return self
+
+    def for_rate(self, fs: float) -> tuple[AnalysisConfig, list[str]]:
+        """This config in samples for a sensor sampled at ``fs`` Hz, and the fallbacks applied.
+
+        ``window_length`` and ``hop`` (samples) come from ``window_duration`` (or
+        ``frequency_resolution``) and ``hop_duration`` unless set (> 0). The hop is nudged
+        by at most 2 % so that the window is a fast FFT length (factors 2, 3, 5) and a whole
+        number of hops. Settings that cannot be met at this rate are reduced, each with a
+        notice that says so: the smoothing kernel (+-4 sigma) and the amplitude window must
+        fit in the window; band edges must stay below 0.45 fs.
+
+        Raises
+        ------
+        AnalysisConfigError
+            The rate is too low for any analysis (window under 16 samples, or the
+            band-pass low edge not below 0.45 fs).
+        """
+        import scipy.fft
+
+        notes: list[str] = []
+        win_s = self.window_seconds
+        if self.window_length and self.hop:
+            n, hop = int(self.window_length), int(self.hop)
+        else:
+            hop0 = self.hop or max(1, round(self.hop_duration * fs))
+            ratio = win_s / self.hop_duration
+            if self.window_length:
+                n, hop = int(self.window_length), min(int(hop0), int(self.window_length))
+            elif abs(ratio - round(ratio)) < 1e-6 and round(ratio) >= 1:
+                r = round(ratio)
+                best = hop0
+                for d in range(0, max(1, int(0.02 * hop0)) + 1):
+                    cand = [
+                        h for h in (hop0 - d, hop0 + d) if h >= 1 and scipy.fft.next_fast_len(r * h) == r * h
+                    ]
+                    if cand:
+                        best = cand[0]
+                        break
+                hop, n = best, r * best
+            else:
+                n = max(1, round(win_s * fs))
+                hop = min(hop0, n)
+        if not self.bandpass_low < 0.45 * fs:
+            raise AnalysisConfigError(
+                f'bandpass_low {self.bandpass_low:g} Hz is not below 0.45 fs = {0.45 * fs:g} Hz at {fs:g} Hz'
+            )
+        if n < 16:
+            raise AnalysisConfigError(
+                f'window {win_s:g} s is {n} samples at {fs:g} Hz (at least 16 needed); '
+                f'raise window_duration or the sample rate'
+            )
+        changes: dict[str, Any] = {'window_length': int(n), 'hop': int(hop)}
+        half = n // 2 - 1
+        sigma = self.smoothing_sigma
+        max_sigma = (half if self.smoothing_mode == 'centred' else n - 1) / (4.0 * fs)
+        if max(1, round(4.0 * sigma * fs)) > (half if self.smoothing_mode == 'centred' else n - 1):
+            sigma = max(max_sigma, 1.0 / fs)
+            notes.append(
+                f'smoothing_sigma {self.smoothing_sigma:g} s: kernel (+-4 sigma) exceeds the {n / fs:.4g} s '
+                f'window at {fs:g} Hz; using {sigma:.4g} s'
+            )
+            changes['smoothing_sigma'] = sigma
+        if round(self.amplitude_window * fs) > n:
+            aw = n / fs
+            notes.append(
+                f'amplitude_window {self.amplitude_window:g} s exceeds the {n / fs:.4g} s window '
+                f'at {fs:g} Hz; '
+                f'using {aw:.4g} s'
+            )
+            changes['amplitude_window'] = aw
+        nyq = 0.45 * fs
+        if self.bandpass_high > nyq:
+            notes.append(
+                f'bandpass_high {self.bandpass_high:g} Hz is above 0.45 fs at {fs:g} Hz; using {nyq:g} Hz'
+            )
+            changes['bandpass_high'] = nyq
+        if self.band_high > nyq:
+            notes.append(f'band_high {self.band_high:g} Hz is above 0.45 fs at {fs:g} Hz; using {nyq:g} Hz')
+            changes['band_high'] = nyq
+        if self.band_low >= changes.get('band_high', self.band_high):
+            raise AnalysisConfigError(
+                f'band_low {self.band_low:g} Hz is not below 0.45 fs = {nyq:g} Hz at {fs:g} Hz'
+            )
+        out = dataclasses.replace(self, **changes)
+        out.stft().validate()
+        return out, notes
 
 
 @dataclass(slots=True)
@@ -246,6 +382,9 @@ class _Sensor:
         self.detector = Detector(self.cfg.detection(), sensor_id)
         self.tracker = ModeTracker(tolerance=self.cfg.mode_tolerance)
         self.fs: float | None = None
+        self.fallbacks: list[str] = []
+        self.notes: list[str] = []  # notices that change results (fallbacks), kept for the summary
+        self.unanalysable = ''
         self.expected: int | None = None  # next record index expected
         self.seg_start = 0  # record index of the current stream's first sample
         self.anchor = (0, 0)  # (record index, stamp ns) of the last block
@@ -278,17 +417,21 @@ class _Sensor:
     # ----------------------------------------------------------------- set-up
     def _configure(self, fs: float) -> str | None:
         try:
-            self.cfg.validate(fs)
+            self.cfg, self.fallbacks = self.owner.config.for_rate(fs)
+            self.detector.config = self.cfg.detection().validate()
             self.stft = StreamingSTFT(self.cfg.stft(), fs)
             self.bandpass = BandPass(
                 low=self.cfg.bandpass_low, high=self.cfg.bandpass_high, fs=fs, order=self.cfg.bandpass_order
             )
         except AnalysisConfigError as exc:
             self.fs = None
-            return f'{self.sensor_id}: cannot analyse at {fs:g} Hz: {exc}'
+            self.unanalysable = f'cannot analyse at {fs:g} Hz: {exc}'
+            return f'{self.sensor_id}: {self.unanalysable}'
+        self.unanalysable = ''
         self.fs = fs
         n = self.cfg.window_length
         self.buffer = FrameBuffer(n, self.cfg.hop, channels=2)
+        self.history = SampleHistory(fs, self.cfg.event_history)
         try:
             self.mode_slice = mode_bins(
                 self.stft.nbins,
@@ -298,7 +441,8 @@ class _Sensor:
             )
         except AnalysisConfigError as exc:
             self.fs = None
-            return f'{self.sensor_id}: cannot analyse at {fs:g} Hz: {exc}'
+            self.unanalysable = f'cannot analyse at {fs:g} Hz: {exc}'
+            return f'{self.sensor_id}: {self.unanalysable}'
         w = kernel_weights(sigma=self.cfg.smoothing_sigma, fs=fs, mode=self.cfg.smoothing_mode)
         if self.cfg.smoothing_mode == 'centred':
             h = len(w) // 2
@@ -328,15 +472,131 @@ class _Sensor:
         if self.fs is not None:
             self.buffer.reset()
             self.bandpass.reset()
+            self.history.reset(index)
         self.prev_mean = self.prev_t = _NAN
         self.prev_ign = (_NAN, _NAN)
         self.counts['restarts'] += 1
 
     def _new_record(self, result: FeedResult, reason: str) -> None:
-        ev = self.detector.finish(self.last_t, self.last_stamp, reason)
+        ev = self.finish(reason)
         if ev is not None:
             result.events.append(ev)
         self.t_ignition = None
+
+    def _short_record(self) -> None:
+        """Fallback for a record shorter than one window: one window as long as the record."""
+        n = self.buffer.buffered if self.fs is not None else 0
+        if self.counts['frames'] or n < 16 or self.fs is None:
+            return
+        fs = self.fs
+        raw = self.buffer._buf[0, :n].copy()
+        sub_cfg = dataclasses.replace(self.owner.config, window_length=n, hop=max(1, n // 4))
+        sub = Analyzer(sub_cfg, reference=self.owner.reference, modes=self.owner.modes, keep_statuses=False)
+        from srm_stand.bag_io import Block
+
+        i0, s0 = self.anchor
+        sub.feed(
+            Block(
+                stamp_ns=int(s0 + round((self.seg_start - i0) * 1e9 / fs)),
+                sensor_id=self.sensor_id,
+                frame_id='',
+                quantity='pressure',
+                unit='Pa',
+                sample_rate=fs,
+                first_index=self.seg_start,
+                samples=raw,
+            )
+        )
+        sub.finish('end_of_data')
+        ss = sub._sensors[self.sensor_id]
+        if not ss.counts['frames']:
+            return
+        self.notes.append(
+            f'{self.sensor_id}: record of {n / fs:.4g} s is shorter than the '
+            f'{self.cfg.window_length / fs:.4g} s '
+            f'window: analysed with one {n / fs:.4g} s window ({fs / n:.3g} Hz bins; fallback)'
+        )
+        self.notes += [x for x in ss.notes if x not in self.notes]
+        self.detector.events += ss.detector.events
+        self.counts['frames'] = ss.counts['frames']
+        self.max_ratio, self.max_dc, self.max_pressure = ss.max_ratio, ss.max_dc, ss.max_pressure
+        self.tracker, self.t_ignition, self.cfg = ss.tracker, ss.t_ignition, ss.cfg
+
+    def finish(self, reason: str) -> Event | None:
+        """Close the open event (refined) at end of data / shutdown / new record."""
+        if reason == 'end_of_data':
+            self._short_record()
+        ev = self.detector.finish(self.last_t, self.last_stamp, reason)
+        if ev is not None:
+            self.refine(ev)
+        return ev
+
+    def refine(self, ev: Event) -> None:
+        """Edges, rates and mode kind of a closed event from its oscillation's envelope."""
+        cfg = self.cfg
+        ev.detect_start, ev.detect_end = ev.start, ev.end
+        f0 = ev.median_frequency
+        kind, k, fk = identify_mode(f0, self.owner.modes, cfg.axial_tolerance)
+        ev.mode_kind = kind
+        ev.nearest_mode, ev.nearest_mode_frequency = k, fk
+        if self.fs is None or cfg.event_history <= 0:
+            ev.notes.append('no sample history kept (event_history 0): zone edges from the frames')
+            return
+        hist = self.history
+        # live, the newest sample at close is at least half a window after detect_end: the
+        # same span offline, so both give the same numbers
+        margin = cfg.window_length / self.fs
+        t_a = ev.detect_start - margin - 0.1
+        t_b = ev.detect_end + 0.5 * margin - 2.0 / self.fs
+        x, t0 = hist.get(t_a, t_b)
+        if x.size < 16 or not math.isfinite(f0):
+            ev.notes.append('no samples or no frequency for the envelope: zone edges from the frames')
+            return
+        thr = cfg.unstable_threshold if ev.level >= 2 else cfg.perturbed_threshold
+        # the envelope maximum lies within the amplitude window of the frame of peak ratio
+        search = (ev.peak_time - cfg.amplitude_window, ev.peak_time + cfg.amplitude_window)
+        mean = smooth_series(x, sigma=cfg.smoothing_sigma, fs=hist.fs)
+        res = analyse_event(
+            x,
+            fs=hist.fs,
+            t0=t0,
+            f0=f0,
+            threshold=thr,
+            mean=mean,
+            bandwidth=cfg.edge_bandwidth,
+            broadband=(cfg.bandpass_low, cfg.bandpass_high),
+            search=search,
+        )
+        if res.peak_ratio < thr and ev.level >= 2 and res.peak_ratio >= cfg.perturbed_threshold:
+            thr = cfg.perturbed_threshold  # the envelope never reaches UNSTABLE: PERTURBED edges
+            res = analyse_event(
+                x,
+                fs=hist.fs,
+                t0=t0,
+                f0=f0,
+                threshold=thr,
+                mean=mean,
+                bandwidth=cfg.edge_bandwidth,
+                broadband=(cfg.bandpass_low, cfg.bandpass_high),
+                search=search,
+            )
+        ev.notes += list(res.notes)
+        ev.growth_rate, ev.growth_model, ev.decay_rate = res.growth_rate, res.growth_model, res.decay_rate
+        ev.limit_amplitude_ratio = res.limit_amplitude_ratio
+        ev.envelope_frequency, ev.frequency_drift = res.frequency, res.frequency_drift
+        if math.isfinite(res.start) and math.isfinite(res.end):
+            if res.start_clipped and t0 > ev.detect_start:
+                ev.notes.append(
+                    f'the kept history (event_history {cfg.event_history:g} s) starts after the '
+                    'zone: start from the frames'
+                )
+            else:
+                ev.start = res.start
+                ev.start_stamp_ns = self._stamp(res.start * self.fs)
+            ev.end = res.end
+            ev.end_stamp_ns = self._stamp(res.end * self.fs)
+            ev.edge_method = 'envelope'
+            ev.edge_threshold = thr
 
     # ----------------------------------------------------------------- status helpers
     def _stamp(self, index: float) -> int:
@@ -391,6 +651,11 @@ class _Sensor:
             if err is not None:
                 result.notices.append(err)
                 return
+            for note in self.fallbacks:
+                msg = f'{self.sensor_id}: {note}'
+                if msg not in self.notes:
+                    self.notes.append(msg)
+                    result.notices.append(msg)
             self._restart(first)
         end = first + x.size
         assert self.expected is not None
@@ -461,9 +726,15 @@ class _Sensor:
         """Contiguous valid samples continuing the current stream."""
         if x.size == 0:
             return
-        bp = self.bandpass(x)
-        for first_frame, view in self.buffer.push((x, bp)):
-            self._frames(first_frame, view[0], view[1], result)
+        # pieces of at most 16 hops: the history never runs far ahead of the frames (an event
+        # is refined from what the live node would hold when it closes)
+        step = 16 * self.cfg.hop
+        for a in range(0, x.size, step):
+            piece = x[a : a + step]
+            bp = self.bandpass(piece)
+            self.history.push(piece)
+            for first_frame, view in self.buffer.push((piece, bp)):
+                self._frames(first_frame, view[0], view[1], result)
 
     def _frames(self, first_frame: int, raw: np.ndarray, bpf: np.ndarray, result: FeedResult) -> None:
         cfg, fs, det = self.cfg, self.fs, self.detector
@@ -533,15 +804,7 @@ class _Sensor:
             seg_min = segs.mean(axis=2).min(axis=1)
             peak = raw[:, self.a_slice].max(axis=1)
         quasi = (mean >= cfg.min_mean_pressure) & (seg_min >= (1.0 - cfg.max_drop) * mean)
-        modes = self.owner.modes
-        finite_f = np.isfinite(freq)
-        if modes.size:
-            mi = np.argmin(np.abs(np.where(finite_f, freq, 0.0)[:, None] - modes[None, :]), axis=1)
-            mode_k = np.where(finite_f, mi + 1, 0)
-            mode_f = np.where(finite_f, modes[mi], np.nan)
-        else:
-            mode_k = np.zeros(k, dtype=np.int64)
-            mode_f = np.full(k, np.nan)
+        mode_k, mode_f = axial_mode_numbers(freq, self.owner.modes, cfg.axial_tolerance)
         i0, s0 = self.anchor
         stamps = s0 + np.round((centre - i0) * (1e9 / fs)).astype(np.int64)
         dc_flag = np.where(np.abs(dc_rel) >= cfg.dc_shift_threshold, FLAG_DC_SHIFT, 0)
@@ -565,6 +828,8 @@ class _Sensor:
             mode_number=mode_k,
             mode_frequency=mode_f,
         )
+        for ev in closed:
+            self.refine(ev)
         result.events += closed
         flags = np.where(armed_a, base_flags, (base_flags & ~FLAG_DC_SHIFT) | FLAG_TRANSIENT)
         if armed_a.any():
@@ -617,6 +882,25 @@ class _Sensor:
         self.counts['frames'] += k
         self.last_t, self.last_stamp = float(t[-1]), int(stamps[-1])
 
+    def _track_info(self, tr: dict[str, float]) -> dict[str, Any]:
+        """A mode track with what it is (axial_mode_frequency None unless axial: JSON-stable)."""
+        kind, k, fk = identify_mode(tr['mean_frequency'], self.owner.modes, self.cfg.axial_tolerance)
+        return {**tr, 'mode_kind': kind, 'axial_mode': k, 'axial_mode_frequency': fk if k else None}
+
+    def status(self) -> str:
+        """'analysed', or why not (``'not analysed: ...'``): no frame at all is not a result."""
+        if self.counts['frames'] > 0:
+            return 'analysed'
+        if self.unanalysable:
+            return f'not analysed: {self.unanalysable}'
+        if self.fs is None:
+            return 'not analysed: no valid block'
+        have = self.counts['samples'] / self.fs
+        return (
+            f'not analysed: {have:.3g} s of contiguous samples, shorter than one '
+            f'{self.cfg.window_length / self.fs:.4g} s window'
+        )
+
     def summary(self) -> dict[str, Any]:
         events = [e.as_dict() for e in self.detector.events]
         return {
@@ -632,6 +916,9 @@ class _Sensor:
                     'peak_frequency': e['peak_frequency'],
                     'median_frequency': e['median_frequency'],
                     'nearest_mode': e['nearest_mode'],
+                    'mode_kind': e['mode_kind'],
+                    'growth_rate': e['growth_rate'],
+                    'decay_rate': e['decay_rate'],
                 }
                 for e in events
             ],
@@ -643,7 +930,20 @@ class _Sensor:
             'max_dc_shift_time': self.max_dc[2],
             'max_pressure': self.max_pressure,
             't_ignition': self.t_ignition,
-            'mode_tracks': self.tracker.tracks(),
+            'mode_tracks': [self._track_info(tr) for tr in self.tracker.tracks()],
+            'status': self.status(),
+            'settings': None
+            if self.fs is None
+            else {
+                'window_length': self.cfg.window_length,
+                'hop': self.cfg.hop,
+                'window_duration': self.cfg.window_length / self.fs,
+                'hop_duration': self.cfg.hop / self.fs,
+                'bin_spacing': self.fs / self.cfg.window_length,
+                'smoothing_sigma': self.cfg.smoothing_sigma,
+                'amplitude_window': self.cfg.amplitude_window,
+            },
+            'notes': list(self.notes),
             'counts': dict(self.counts),
         }
 
@@ -715,7 +1015,7 @@ class Analyzer:
         """Close open events (end of data, shutdown); returns them."""
         closed = []
         for s in self._sensors.values():
-            ev = s.detector.finish(s.last_t, s.last_stamp, reason)
+            ev = s.finish(reason)
             if ev is not None:
                 closed.append(ev)
         return closed
