@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
-from srm_stand.errors import ReplayError
+from srm_stand.errors import NetworkError, ReplayError, SecurityError
+from srm_stand.network import add_launcher_options, graph_environment
 
 __all__ = ['NODES', 'Graph', 'NodeSpec', 'demo_main', 'main']
 
@@ -214,6 +215,22 @@ def _build(args: argparse.Namespace, record: Path | None, notes: list[str]) -> l
     return specs
 
 
+def _network(args: argparse.Namespace, specs: list[NodeSpec], prog: str) -> dict[str, str] | None:
+    """Network mode and DDS Security of the graph, checked before any node starts (docs/network.md).
+
+    Sets each spec's security environment; returns the graph-wide environment, or None after
+    printing the one-line error.
+    """
+    try:
+        env, per_node = graph_environment(args, [s.name for s in specs])
+    except (NetworkError, SecurityError) as exc:
+        print(f'{prog}: error: {exc}', file=sys.stderr)
+        return None
+    for spec in specs:
+        spec.env.update(per_node.get(spec.name, {}))
+    return env
+
+
 def _graph_options(p: argparse.ArgumentParser) -> None:
     """Options shared by ``srm run`` and ``srm demo`` (add new graph-wide options here)."""
     p.add_argument('--bag', help='bag to replay (path, or a name in bags/)')
@@ -223,6 +240,7 @@ def _graph_options(p: argparse.ArgumentParser) -> None:
     _foxglove_options(p)
     p.add_argument('--params-file', metavar='FILE', help='ROS params file given to every node '
                    '(sections /** or node names: replay_node, recorder, ...)')
+    add_launcher_options(p)  # --network, --discovery-server, --network-interface, --security
 
 
 def _parser(prog: str) -> argparse.ArgumentParser:
@@ -351,7 +369,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:  # Ctrl-C while checking the node modules: nothing started yet
         print('srm run: interrupted before any node started', file=sys.stderr)
         return 130
-    graph = Graph(specs, forwarded)
+    net_env = _network(args, specs, 'srm run')
+    if net_env is None:
+        return 2
+    graph = Graph(specs, forwarded, env=net_env)
     for note in notes:
         graph.say(note)
     if not specs:
@@ -393,7 +414,10 @@ def demo_main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:  # Ctrl-C while checking the node modules: nothing started yet
         print('srm demo: interrupted before any node started', file=sys.stderr)
         return 130
-    graph = Graph(specs)
+    net_env = _network(args, specs, 'srm demo')
+    if net_env is None:
+        return 2
+    graph = Graph(specs, env=net_env)
     for note in notes:
         graph.say(note)
     if 'recorder' not in {s.name for s in specs}:

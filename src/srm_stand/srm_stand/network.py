@@ -46,12 +46,14 @@ __all__ = [
     'MODES',
     'NetworkConfig',
     'SocketEntry',
+    'add_launcher_options',
     'check_discovery_server',
     'config_from_env',
     'configure_environment',
     'configure_process',
     'discovery_server_main',
     'find_discovery_server',
+    'graph_environment',
     'interface_towards',
     'lab_profile_xml',
     'local_profile_path',
@@ -403,6 +405,66 @@ def configure_process(env: MutableMapping[str, str] | None = None) -> NetworkCon
 
         configure_security(env)
     return config
+
+
+def add_launcher_options(parser: object) -> None:
+    """``--network``, ``--discovery-server``, ``--network-interface``, ``--security`` for srm run/demo."""
+    g = parser.add_argument_group('network (docs/network.md)')  # type: ignore[attr-defined]
+    g.add_argument('--network', choices=MODES, default=None,
+                   help=f'local (default: every DDS socket on 127.0.0.1) or lab (several hosts through '
+                        f'a discovery server); default ${ENV_NETWORK} or local')
+    g.add_argument('--discovery-server', metavar='HOST:PORT', default=None,
+                   help=f'discovery server of --network lab (srm discovery-server); '
+                        f'default ${ENV_DISCOVERY_SERVER}')
+    g.add_argument('--network-interface', metavar='ADDR', default=None,
+                   help="this host's address on the lab network (default: the one routing to the server)")
+    g.add_argument('--security', metavar='DIR', default=None,
+                   help='DDS Security keystore (srm security create-keystore): every node authenticates, '
+                        'encrypts and obeys its enclave /srm/<node>\'s permissions')
+
+
+def graph_environment(args: object, nodes: Sequence[str], base: Mapping[str, str] | None = None,
+                      ) -> tuple[dict[str, str], dict[str, dict[str, str]]]:
+    """Check the launcher's network/security options and return (graph env, per-node env).
+
+    Everything is validated before any node starts: the mode and address, the discovery
+    server's answer, and with ``--security`` every node's enclave and the Fast DDS plugins.
+
+    Raises
+    ------
+    NetworkError, SecurityError
+        One line naming the option, address or file.
+    """
+    base = os.environ if base is None else base
+    env = {k: v for k, v in base.items() if k in (ENV_NETWORK, ENV_DISCOVERY_SERVER, ENV_INTERFACE,
+                                                  ENV_SECURITY, 'ROS_DOMAIN_ID', 'RMW_IMPLEMENTATION')}
+    for name, opt in ((ENV_NETWORK, 'network'), (ENV_DISCOVERY_SERVER, 'discovery_server'),
+                      (ENV_INTERFACE, 'network_interface'), (ENV_SECURITY, 'security')):
+        value = getattr(args, opt, None)
+        if value is not None:
+            env[name] = str(value)
+    if env.get(ENV_DISCOVERY_SERVER) and not env.get(ENV_NETWORK):
+        env[ENV_NETWORK] = 'lab'
+    config = config_from_env(env)
+    out = {ENV_NETWORK: config.mode}
+    if config.mode == 'lab':
+        assert config.discovery_server is not None
+        check_discovery_server(*config.discovery_server)
+        out[ENV_DISCOVERY_SERVER] = '{}:{}'.format(*config.discovery_server)
+        out[_PROBED_ENV] = f'{config.discovery_server}'
+        if config.interface:
+            out[ENV_INTERFACE] = config.interface
+    per_node: dict[str, dict[str, str]] = {}
+    keystore_text = env.get(ENV_SECURITY, '').strip()
+    if keystore_text:
+        from srm_stand.security import configure_security, node_enclave
+
+        keystore = str(Path(keystore_text).expanduser().resolve())
+        for node in nodes:
+            node_env = {**env, ENV_SECURITY: keystore, 'ROS_SECURITY_ENCLAVE_OVERRIDE': node_enclave(node)}
+            configure_security(node_env)  # raises on the first bad enclave / no plugins
+            per_node[node] = {ENV_SECURITY: keystore, 'ROS_SECURITY_ENCLAVE_OVERRIDE': node_enclave(node)}
+    return out, per_node
 
 
 # ---------------------------------------------------------------------------------------------
