@@ -14,6 +14,8 @@ from srm_stand import bag_io
 from srm_stand.errors import BagError
 
 EXTERNAL = Path(__file__).resolve().parents[3] / 'shared' / 'external' / 'rosbag2'
+needs_shared = pytest.mark.skipif(
+    not EXTERNAL.is_dir(), reason=f'{EXTERNAL} absent (real rosbag2 bags are in ../shared, not in a clone)')
 
 
 def _channel(n: int = 1000, *, sensor: str = 'p_head', quantity: str = 'pressure',
@@ -87,6 +89,7 @@ def test_rate_change_mid_record_is_an_error(tmp_path: Path) -> None:
         bag_io._concatenate(tmp_path / 'x', bad)
 
 
+@needs_shared
 def test_real_rosbag2_bags_open() -> None:
     for name in ('talker_mcap', 'talker_sqlite3'):
         reader = bag_io.open_reader(EXTERNAL / name)
@@ -96,6 +99,7 @@ def test_real_rosbag2_bags_open() -> None:
             reader.close()
 
 
+@needs_shared
 def test_bag_without_blocks_is_a_clear_error() -> None:
     expected = r'talker_mcap: no srm_interfaces/msg/SampleBlock on /stand/pressure/block'
     with pytest.raises(BagError, match=expected):
@@ -129,6 +133,7 @@ def test_typestore_knows_every_interface() -> None:
         assert name in store.types
 
 
+@needs_shared
 @pytest.mark.parametrize('name', ['talker_mcap', 'talker_sqlite3'])
 def test_iter_raw_reads_real_rosbag2_bags(name: str) -> None:
     # rosbags' Reader.messages() yields nothing for these (QoS text mismatch): iter_raw must.
@@ -154,3 +159,47 @@ def test_message_class_imports_generated_types() -> None:
     assert bag_io.message_class('srm_interfaces/SampleBlock') is SampleBlock  # old rosbag2 names
     with pytest.raises(ImportError):
         bag_io.message_class('no_such_pkg/msg/Thing')
+
+
+def test_written_mcap_has_crcs_and_bounded_chunks(tmp_path: Path) -> None:
+    from mcap.records import Chunk, DataEnd
+    from mcap.stream_reader import StreamReader
+
+    bag_io.write_canonical_bag(tmp_path / 'bag', [_channel(20_000 * 2)], chunk_duration=0.25)
+    (mcap_file,) = (tmp_path / 'bag').glob('*.mcap')
+    with mcap_file.open('rb') as f:
+        records = list(StreamReader(f, emit_chunks=True).records)
+    chunks = [r for r in records if isinstance(r, Chunk)]
+    assert len(chunks) >= 8       # 2 s of record time in chunks of at most 0.25 s
+    assert all(c.uncompressed_crc != 0 for c in chunks)
+    assert all(c.message_end_time - c.message_start_time < 250_000_000 for c in chunks)
+    (end,) = [r for r in records if isinstance(r, DataEnd)]
+    assert end.data_section_crc != 0
+
+
+def test_damaged_chunk_is_a_damaged_bag_error_or_a_listed_gap(tmp_path: Path) -> None:
+    from srm_stand.errors import DamagedBagError
+
+    p = _channel(20_000)
+    bag_io.write_canonical_bag(tmp_path / 'bag', [p])
+    (f,) = (tmp_path / 'bag').glob('*.mcap')
+    data = bytearray(f.read_bytes())
+    data[len(data) // 2:len(data) // 2 + 64] = bytes(64)
+    f.write_bytes(bytes(data))
+    expected = (r'bag: damaged data at record time 0\.\d{3}-0\.\d{3} s, bytes \d+-\d+ of bag\.mcap '
+                r'\(chunk CRC mismatch\); .srm verify .*srm record --recover')
+    with pytest.raises(DamagedBagError, match=expected):
+        bag_io.read_channels(tmp_path / 'bag')
+    damaged: list = []
+    ch = bag_io.read_channels(tmp_path / 'bag', damaged=damaged)['p_head']
+    assert len(damaged) == 1 and len(ch.gaps) == 1
+    index, missing = ch.gaps[0]
+    np.testing.assert_array_equal(ch.samples[:index], p.samples[:index])
+    assert np.isnan(ch.samples[index:index + missing]).all()
+    np.testing.assert_array_equal(ch.samples[index + missing:], p.samples[index + missing:len(ch.samples)])
+
+
+def test_info_says_not_verified(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    bag_io.write_canonical_bag(tmp_path / 'bag', [_channel(100)])
+    assert bag_io.info_main([str(tmp_path / 'bag')]) == 0
+    assert "integrity: not verified" in capsys.readouterr().out

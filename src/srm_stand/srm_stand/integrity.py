@@ -752,9 +752,8 @@ def verify_mcap_file(path: Path, *, decode: bool = True) -> FileVerification:
                 except (_BadRecordError, struct.error) as exc:
                     why = exc.reason if isinstance(exc, _BadRecordError) else 'record unreadable'
                     damage(pos, end, why, head)
-                    nxt = end if _plausible_next(mm, end, size) else _resync(mm, pos + 1, size)
-                    if nxt != end:
-                        pending[-1] = (pos, nxt, pending[-1][2], head)
+                    nxt = _resync(mm, pos + 1, size)      # only a CRC-checked chunk is trusted again
+                    pending[-1] = (pos, max(end, nxt) if nxt < size else max(end, size), pending[-1][2], head)
                     pos = nxt
                     continue
                 seen_chunks.add(key)
@@ -1189,55 +1188,53 @@ def salvage_file(path: Path, rosbag2_metadata: dict[str, Any], *, backup: bool =
     with _Mapped(path) as mm:
         size = len(mm)
         _summary_records(mm, size, schemas, channels)
-        pos = 8 if size >= 8 and bytes(mm[:8]) == MAGIC else _resync(mm, 0, size)
-        while pos < size:
-            if pos + 9 > size:
-                lost_bytes += size - pos
-                break
+        pos = 8                              # top-level schemas/channels: walk until the first anomaly
+        while pos + 9 <= size:
             op, length = _REC_HEAD.unpack_from(mm, pos)
             end = pos + 9 + length
-            if op == OP_CHUNK:
-                try:
-                    head = _chunk_head(mm, pos, size)
-                except _BadRecordError as exc:
-                    nxt = _resync(mm, pos + 1, size)
-                    if exc.truncated and nxt >= size and head_ok(mm, pos, size):
-                        recs = _partial_records(mm, pos, size)       # the cut: keep what precedes it
-                        found, _ = _salvage_records(recs, complete=False)
-                        _take(recs, found, schemas, channels, kept)
-                        compression = _compression_of(mm, pos) or compression
-                    lost_bytes += nxt - pos
-                    pos = nxt
-                    continue
-                key = (head.start_ns, head.end_ns, head.crc, head.usize)
-                try:
-                    recs, checked = _load_chunk(mm, head)
-                    if checked and key in seen:
-                        raise _BadRecordError('duplicated chunk')
-                    found, whole = _salvage_records(recs, complete=True)
-                    if not whole:
-                        raise _BadRecordError('malformed records')
-                except (_BadRecordError, struct.error):
-                    lost_bytes += end - pos
-                    pos = end if _plausible_next(mm, end, size) else _resync(mm, pos + 1, size)
-                    continue
-                seen.add(key)
-                compression = head.compression or 'none'
-                _take(recs, found, schemas, channels, kept)
-                pos = end
-            elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE) and end <= size:
+            if end > size or not OP_HEADER <= op <= OP_DATA_END or op in (OP_DATA_END, OP_FOOTER):
+                break
+            if op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
                 found, whole = _salvage_records(mm[pos:end], complete=True)
                 if whole:
                     _take(mm[pos:end], found, schemas, channels, kept)
-                pos = end
-            elif op in (OP_DATA_END, OP_FOOTER) or not OP_HEADER <= op <= OP_DATA_END or end > size:
-                if op in (OP_DATA_END, OP_FOOTER) and end <= size:
-                    break
-                nxt = _resync(mm, pos + 1, size)
-                lost_bytes += nxt - pos
-                pos = nxt
-            else:
-                pos = end
+            pos = end
+        # Every chunk, wherever it is: a candidate header that parses and whose records match
+        # its CRC is intact; an accepted chunk is skipped whole, so only the bytes between
+        # chunks (indexes, damage) are searched.
+        pos, cut_at = 8, None
+        while pos < size:
+            m = _CHUNK_PATTERN.search(mm, pos)
+            if m is None:
+                break
+            cand = m.start()
+            try:
+                head = _chunk_head(mm, cand, size)
+                recs, checked = _load_chunk(mm, head)
+                found, whole = _salvage_records(recs, complete=True)
+                if not whole:
+                    raise _BadRecordError('malformed records')
+            except _BadRecordError as exc:
+                if exc.truncated and head_ok(mm, cand, size):
+                    cut_at = cand            # a chunk cut by the end of the file (if nothing follows)
+                pos = cand + 1
+                continue
+            except struct.error:
+                pos = cand + 1
+                continue
+            key = (head.start_ns, head.end_ns, head.crc, head.usize)
+            if not (checked and key in seen):   # a duplicated copy of a chunk is kept once
+                seen.add(key)
+                compression = head.compression or 'none'
+                _take(recs, found, schemas, channels, kept)
+                cut_at = None
+            pos = head.end
+        if cut_at is not None:               # the cut: keep the whole messages that precede it
+            recs = _partial_records(mm, cut_at, size)
+            found, _ = _salvage_records(recs, complete=False)
+            _take(recs, found, schemas, channels, kept)
+            compression = _compression_of(mm, cut_at) or compression
+    lost_bytes = sum(max(0, sp.end_offset - sp.offset) for sp in check.spans)
     report.dropped_bytes = lost_bytes
     tmp = path.with_name(path.name + '.recovering')
     tmp.unlink(missing_ok=True)
@@ -1315,16 +1312,57 @@ def _take(records: Any, found: Sequence[tuple[int, int, int]], schemas: dict[int
 
 def _summary_records(mm: Any, size: int, schemas: dict[int, _SchemaRec],
                      channels: dict[int, _ChannelRec]) -> None:
-    """Schemas and channels of an intact summary section (CRC checked), if there is one."""
-    if check_summary(Path('.'), mm) is not None:
+    """Schemas and channels of the summary section: through the footer when it checks out,
+    else from the records after the last DataEnd (bytes inserted or removed before it make
+    the footer's offsets stale; each record still parses on its own)."""
+    if check_summary(Path('.'), mm) is None:
+        fpos = size - 8 - 29
+        summary_start, _, _ = _FOOTER.unpack_from(mm, fpos + 9)
+        if summary_start:
+            found, _ = _salvage_records(mm[summary_start:fpos], complete=True)
+            wanted = [f for f in found if f[0] in (OP_SCHEMA, OP_CHANNEL)]
+            _take(mm[summary_start:fpos], wanted, schemas, channels, [])
         return
-    fpos = size - 8 - 29
-    summary_start, _, _ = _FOOTER.unpack_from(mm, fpos + 9)
-    if not summary_start:
+    ends = [x.start() for x in _DATA_END_PATTERN.finditer(mm)]
+    if not ends:
         return
-    found, _ = _salvage_records(mm[summary_start:fpos], complete=True)
-    wanted = [f for f in found if f[0] in (OP_SCHEMA, OP_CHANNEL)]
-    _take(mm[summary_start:fpos], wanted, schemas, channels, [])
+    pos = ends[-1] + 13
+    while pos + 9 <= size:
+        op, length = _REC_HEAD.unpack_from(mm, pos)
+        end = pos + 9 + length
+        if end > size or op not in _SUMMARY_OPS or op == OP_FOOTER:
+            break
+        if op in (OP_SCHEMA, OP_CHANNEL):
+            _take(mm, [(op, pos + 9, end)], schemas, channels, [])
+        pos = end
+
+
+def damaged_chunks(reader: Any) -> list[DamagedSpan]:
+    """Every chunk of every MCAP storage of an open rosbags reader that fails its checks
+    (indexed offset, header, decompression, CRC32); messages are not decoded. A pre-check for
+    readers that must not publish anything from a damaged bag (replay)."""
+    out: list[DamagedSpan] = []
+    for storage in getattr(getattr(reader, 'storage', None), 'storages', None) or []:
+        if not hasattr(storage, 'chunks'):
+            continue
+        path = Path(storage.path)
+        with _Mapped(path) as mm:
+            size = len(mm)
+            for info in storage.chunks:
+                pos = info.chunk_start_offset
+                try:
+                    if pos + 9 > size or mm[pos] != OP_CHUNK:
+                        raise _BadRecordError('no chunk at its indexed offset')
+                    head = _chunk_head(mm, pos, size)
+                    if head.start_ns != info.message_start_time or head.end_ns != info.message_end_time:
+                        raise _BadRecordError('chunk header does not match the chunk index')
+                    _load_chunk(mm, head)
+                except (_BadRecordError, struct.error) as exc:
+                    reason = exc.reason if isinstance(exc, _BadRecordError) else 'record unreadable'
+                    out.append(DamagedSpan(str(path), pos, min(size, pos + info.chunk_length), reason,
+                                           info.message_start_time, info.message_end_time,
+                                           sum(info.channel_count.values())))
+    return out
 
 
 def recover_main(dirs: Sequence[str], *, backup: bool = True) -> int:
@@ -1362,29 +1400,3 @@ def record_main(argv: Sequence[str] | None = None) -> int:
     return recover_main(ns.recover, backup=not ns.no_backup)
 
 
-def damaged_chunks(reader: Any) -> list[DamagedSpan]:
-    """Every chunk of every MCAP storage of an open rosbags reader that fails its checks
-    (indexed offset, header, decompression, CRC32); messages are not decoded. A pre-check for
-    readers that must not publish anything from a damaged bag (replay)."""
-    out: list[DamagedSpan] = []
-    for storage in getattr(getattr(reader, 'storage', None), 'storages', None) or []:
-        if not hasattr(storage, 'chunks'):
-            continue
-        path = Path(storage.path)
-        with _Mapped(path) as mm:
-            size = len(mm)
-            for info in storage.chunks:
-                pos = info.chunk_start_offset
-                try:
-                    if pos + 9 > size or mm[pos] != OP_CHUNK:
-                        raise _BadRecordError('no chunk at its indexed offset')
-                    head = _chunk_head(mm, pos, size)
-                    if head.start_ns != info.message_start_time or head.end_ns != info.message_end_time:
-                        raise _BadRecordError('chunk header does not match the chunk index')
-                    _load_chunk(mm, head)
-                except (_BadRecordError, struct.error) as exc:
-                    reason = exc.reason if isinstance(exc, _BadRecordError) else 'record unreadable'
-                    out.append(DamagedSpan(str(path), pos, min(size, pos + info.chunk_length), reason,
-                                           info.message_start_time, info.message_end_time,
-                                           sum(info.channel_count.values())))
-    return out

@@ -667,7 +667,7 @@ def _mcap_files(path: Path, listed: Sequence[str]) -> list[Path]:
         match = re.search(r'_(\d+)\.mcap$', p.name)
         return (int(match.group(1)) if match else -1, p.name)
 
-    names = {Path(n).name for n in listed} | {p.name for p in path.glob('*.mcap')}
+    names = {Path(n).name for n in listed if str(n).endswith('.mcap')} | {p.name for p in path.glob('*.mcap')}
     return sorted((path / n for n in names if (path / n).is_file()), key=key)
 
 
