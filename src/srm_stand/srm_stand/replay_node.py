@@ -619,7 +619,7 @@ def _parse_cli(argv: list[str]) -> tuple[list[Any], list[str]]:
     return overrides, ros
 
 
-FASTDDS_PROFILE = Path(__file__).resolve().parents[1] / 'config' / 'fastdds_replay.xml'
+FASTDDS_PROFILE = Path(__file__).resolve().parents[1] / 'config' / 'fastdds_local.xml'
 
 
 def _use_fastdds_profile() -> None:
