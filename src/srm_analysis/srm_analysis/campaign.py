@@ -165,19 +165,27 @@ def _local_map(
         )
 
 
+def _local_workers(address: str) -> int:
+    """N of ``local:N`` (0 for a scheduler address); CampaignError for a bad ``local:``."""
+    if not address.startswith('local:'):
+        return 0
+    try:
+        n = int(address.split(':', 1)[1])
+        if n < 1:
+            raise ValueError
+    except ValueError:
+        raise CampaignError(f'--dask {address!r}: expected local:N with N >= 1 workers') from None
+    return n
+
+
 def _dask_client(address: str) -> tuple[Any, Any]:
     """(Client, LocalCluster or None) for ``--dask ADDRESS`` or ``--dask local:N``."""
     try:
         from distributed import Client, LocalCluster
     except ImportError:
         raise CampaignError('--dask needs dask.distributed (pip install distributed)') from None
-    if address.startswith('local:'):
-        try:
-            n = int(address.split(':', 1)[1])
-            if n < 1:
-                raise ValueError
-        except ValueError:
-            raise CampaignError(f'--dask {address!r}: expected local:N with N >= 1 workers') from None
+    n = _local_workers(address)
+    if n:
         cluster = LocalCluster(
             n_workers=n,
             threads_per_worker=1,
@@ -367,6 +375,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.perf_counter()
     try:
         elevations = _elevations(args.elevations)
+        if args.dask:
+            _local_workers(args.dask)  # a bad local:N before any work
         bags = discover_bags(args.paths)
         if not bags:
             raise CampaignError(f'no bag found under {", ".join(args.paths)}')
