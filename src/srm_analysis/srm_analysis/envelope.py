@@ -10,19 +10,18 @@ the samples themselves:
 2. its amplitude envelope ``A(t) = |hilbert(y)|`` (Pa) is smoothed over half a period and
    divided by the kernel-smoothed mean pressure: ``2 A / p_mean`` is the peak-to-peak ratio
    of the fundamental;
-3. a waveform factor (broadband 20-1500 Hz peak-to-peak over one period divided by ``2 A``,
-   median over the developed part of the zone, clipped to [1, 2]) turns it into the
+3. a waveform factor (the broadband 20-1500 Hz signal over ``A``, folded on the
+   fundamental's phase and averaged over the developed part of the zone: its peak-to-peak
+   over 2, clipped to [1, 2]; noise and tones not locked to ``f0`` average out) turns it into the
    peak-to-peak ratio of the whole waveform, the quantity the thresholds are defined on
    (a steepened, shock-like wave has a larger peak-to-peak than its fundamental);
 4. ``start`` / ``end`` are the first / last crossings of the level's threshold around the
    envelope's maximum (linear interpolation between samples);
-5. growth rate ``alpha`` (1/s): a straight-line fit of ``ln A`` (pure exponential) or of
-   ``-ln(A_lim / A - 1)`` (logistic growth to the limit cycle, the Landau saturation
-   ``dA/dt = alpha A (1 - A / A_lim)``, whose small-amplitude rate is the linear growth
-   rate) against time over the growth phase, from 3x the envelope's noise floor (and
-   0.15 x the threshold) to ``0.5 A_lim`` (exponential) or ``0.8 A_lim`` (logistic); the
-   logistic form is kept unless the exponential residual is clearly (30 %) smaller. Decay
-   rate ``delta`` (1/s):
+5. growth rate ``alpha`` (1/s): a straight-line fit of ``ln(A / (A_lim - A))`` against
+   time over the growth phase (logistic growth to the limit cycle, the Landau saturation
+   ``dA/dt = alpha A (1 - A / A_lim)``: ``alpha`` is the linear, small-amplitude growth
+   rate of ``ln A``), from 3x the envelope's noise floor (and 0.15 x the threshold) to
+   ``0.8 A_lim``. Decay rate ``delta`` (1/s):
    fit of ``ln A`` from ``0.6 A_lim`` down to 5x the noise floor after the hold,
    weighted by the squared signal-to-noise ratio. The limit
    amplitude is the median envelope where it is above 90 % of its maximum; the frequency
@@ -117,6 +116,56 @@ def _boxcar(x: np.ndarray, n: int) -> np.ndarray:
     return scipy.signal.oaconvolve(np.pad(x, (n // 2, n - 1 - n // 2), mode='edge'), k, mode='valid')
 
 
+def _decay_through_chain(
+    t: np.ndarray,
+    r: np.ndarray,
+    *,
+    fs: float,
+    f0: float,
+    sos: np.ndarray,
+    smooth: int,
+    a_lim: float,
+    t_knee: float,
+    delta: float,
+    fit: np.ndarray,
+    padlen: int,
+) -> float:
+    """Decay rate (1/s) of a hold-then-exponential envelope that, through the same band-pass,
+    Hilbert magnitude and smoothing, best matches ``ln r`` at the samples ``fit``."""
+    import scipy.optimize
+
+    # the model spans the band-pass and Hilbert responses on both sides of the fit
+    i0 = max(0, int(fit[0]) - round(max(10.0 / f0, 0.2) * fs))
+    i1 = min(t.size, int(fit[-1]) + round(max(4.0 / f0, 0.1) * fs))
+    tt = t[i0:i1]
+    carrier = np.cos(2 * math.pi * f0 * tt)
+    sel = fit - i0
+    target = np.log(r[fit])
+
+    def model(params: np.ndarray) -> np.ndarray:
+        dl, tk = params
+        env = a_lim * np.exp(-max(dl, 1e-3) * np.maximum(tt - tk, 0.0))
+        y = scipy.signal.sosfiltfilt(sos, 0.5 * env * carrier, padlen=min(padlen, tt.size - 1))
+        a = _boxcar(np.abs(scipy.signal.hilbert(y)), smooth)
+        return 2.0 * a
+
+    def cost(params: np.ndarray) -> float:
+        m = model(params)[sel]
+        return float(np.sum((np.log(np.maximum(m, 1e-12)) - target) ** 2))
+
+    try:
+        best = scipy.optimize.minimize(
+            cost,
+            np.array([delta, t_knee]),
+            method='Nelder-Mead',
+            options={'xatol': 1e-4, 'fatol': 1e-9, 'maxiter': 200},
+        )
+    except (ValueError, FloatingPointError):
+        return math.nan
+    dl = float(best.x[0])
+    return dl if best.success and 0.3 * delta < dl < 3 * delta else math.nan
+
+
 def analyse_event(
     x: np.ndarray,
     *,
@@ -181,21 +230,22 @@ def analyse_event(
         sel[:] = True
     i_peak = int(np.flatnonzero(sel)[np.argmax(ratio_f[sel])])
     peak_f = float(ratio_f[i_peak])
-    # waveform factor: broadband p2p over one period / (2 A), over the developed part
+    # waveform factor: peak-to-peak of the broadband (detector band) signal folded on the
+    # fundamental's phase and averaged over the developed part, / 2 (the fundamental's own
+    # p2p / 2A is 1): noise and tones not locked to f0 average out
     bb_hi = min(broadband[1], 0.45 * fs)
     factor = 1.0
-    if broadband[0] < bb_hi:
+    dev = np.flatnonzero(ratio_f >= 0.8 * peak_f)
+    if broadband[0] < bb_hi and dev.size >= 4 * round(fs * period):
         sos_b = scipy.signal.butter(4, [broadband[0], bb_hi], btype='bandpass', fs=fs, output='sos')
         yb = scipy.signal.sosfiltfilt(sos_b, xc, padlen=min(n - 1, int(3 * fs / broadband[0])))
-        w = max(2, round(fs * period))
-        dev = np.flatnonzero(ratio_f >= 0.8 * peak_f)
-        if dev.size >= w:
-            view = np.lib.stride_tricks.sliding_window_view(yb, w)
-            idx = np.clip(dev - w // 2, 0, view.shape[0] - 1)
-            idx = idx[:: max(1, w // 4)]
-            p2p = view[idx].max(axis=1) - view[idx].min(axis=1)
-            with np.errstate(divide='ignore', invalid='ignore'):
-                f = np.median(p2p / (2.0 * amp[np.clip(idx + w // 2, 0, n - 1)]))
+        nb = 32
+        ph = np.mod(np.angle(analytic[dev]), 2 * math.pi)
+        k = np.minimum((ph / (2 * math.pi) * nb).astype(np.int64), nb - 1)
+        cnt = np.bincount(k, minlength=nb)
+        if cnt.min() > 0:
+            folded = np.bincount(k, weights=yb[dev] / amp[dev], minlength=nb) / cnt
+            f = 0.5 * float(folded.max() - folded.min())
             if math.isfinite(f):
                 factor = float(np.clip(f, 1.0, 2.0))
     out.waveform_factor = factor
@@ -248,7 +298,7 @@ def analyse_event(
         slope, _ = _fit_slope(td, _boxcar(inst, round(fs * period)))
         out.frequency = float(np.median(inst))
         out.frequency_drift = slope if td[-1] - td[0] > 3 * period else math.nan
-    # growth: from 3 x floor to 0.5 A_lim, in the rise that ends at the start crossing
+    # growth: from 3 x floor to 0.8 A_lim, in the rise that ends at the start crossing
     lo_g = max(3.0 * floor, 0.15 * thr, 1e-6)
     i_s = int(np.searchsorted(t, out.start))
     i_e = min(n - 1, int(np.searchsorted(t, out.end)))
@@ -257,26 +307,17 @@ def analyse_event(
     hi_run = np.flatnonzero(r[i_first : i_e + 1] >= 0.9 * a_lim)
     i_top = i_first + int(hi_run[0]) if hi_run.size else i_peak
     g = np.arange(i_first, i_top + 1)
-    g_all = g[(r[g] >= lo_g) & (r[g] <= GROWTH_TOP * a_lim)]
-    g = g_all[r[g_all] <= 0.5 * a_lim]  # the exponential form: the lower part only
-    if g.size >= 8 and t[g[-1]] - t[g[0]] >= 0.5 * period and not (i_first == 0 and out.start_clipped):
-        tg = t[g_all]
-        ln_a = np.log(r[g_all])
-        s_exp, e_exp = _fit_slope(t[g], np.log(r[g]))
-        z = -np.log(np.maximum(a_lim / r[g_all] - 1.0, 1e-12))
-        s_log, _ = _fit_slope(tg, z)
-        # residuals compared in ln A for both forms (z amplifies noise near A_lim)
-        b = float(np.mean(z - s_log * tg)) if math.isfinite(s_log) else 0.0
-        pred = math.log(a_lim) - np.logaddexp(0.0, -(s_log * tg + b))
-        low = r[g_all] <= 0.5 * a_lim
-        e_log = float(np.sqrt(np.mean((ln_a - pred)[low] ** 2))) if math.isfinite(s_log) else math.inf
-        if e_log <= e_exp / 0.7:  # the Landau form unless a pure exponential fits clearly better
-            out.growth_rate, out.growth_model = s_log, 'logistic'
-        else:
-            out.growth_rate, out.growth_model = s_exp, 'exponential'
+    g = g[(r[g] >= lo_g) & (r[g] <= GROWTH_TOP * a_lim)]
+    long_enough = g.size >= 8 and t[g[-1]] - t[g[0]] >= 0.5 * period
+    if long_enough and not (i_first == 0 and out.start_clipped):
+        # the Landau form: ln(A / (A_lim - A)) is a straight line of slope alpha (a pure
+        # exponential fit of ln A is biased low by the saturation: 20 % at 0.5 A_lim)
+        z = -np.log(np.maximum(a_lim / r[g] - 1.0, 1e-12))
+        out.growth_rate, _ = _fit_slope(t[g], z)
+        out.growth_model = 'logistic'
     else:
         notes.append('growth phase too short or hidden in noise: no growth rate')
-    # decay: after the last time at >= 0.9 A_lim in the zone, from 0.6 A_lim down to 3 x floor
+    # decay: after the last time at >= 0.9 A_lim in the zone, from 0.6 A_lim down to 5 x floor
     top = np.flatnonzero(r[i_s : i_e + 1] >= 0.9 * a_lim)
     i_last = i_s + int(top[-1]) if top.size else i_peak
     d = np.arange(i_last, n)
@@ -288,6 +329,24 @@ def analyse_event(
         # weighted by the squared signal-to-noise: the scatter of ln A is noise / A
         s_dec, _ = _fit_slope(t[d], np.log(r[d]), (r[d] / floor) ** DECAY_WEIGHT)
         out.decay_rate = -s_dec
+        # the band-pass smears the knee (hold -> decay) over about 1 / (bandwidth f0): at low
+        # frequencies, fit the hold-then-exponential model seen through the same chain
+        if bandwidth * f0 < 1.5 * out.decay_rate and math.isfinite(out.decay_rate) and out.decay_rate > 0:
+            refined = _decay_through_chain(
+                t,
+                r,
+                fs=fs,
+                f0=out.frequency if math.isfinite(out.frequency) else f0,
+                sos=sos,
+                smooth=half_period,
+                a_lim=a_lim,
+                t_knee=float(t[i_last]),
+                delta=out.decay_rate,
+                fit=d,
+                padlen=padlen,
+            )
+            if math.isfinite(refined):
+                out.decay_rate = refined
     else:
         notes.append('decay phase not in the data or too short: no decay rate')
     out.notes = tuple(notes)
