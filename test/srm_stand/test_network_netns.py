@@ -33,32 +33,60 @@ def _ip(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(['ip', *args], check=False, capture_output=True, text=True, timeout=10)
 
 
-@pytest.fixture
-def namespaces() -> Iterator[tuple[str, str]]:
-    """Two namespaces ``srmA<pid>``/``srmB<pid>`` joined by a veth pair; removed afterwards."""
-    if shutil.which('ip') is None or shutil.which('unshare') is None:
-        pytest.skip('ip (iproute2) or unshare not installed')
-    tag = str(os.getpid())[-6:]
-    a, b = f'srmA{tag}', f'srmB{tag}'
-    res = _ip('netns', 'add', a)
-    if res.returncode != 0:
-        pytest.skip(f'ip netns not permitted here: {res.stderr.strip()}')
-    try:
-        _ip('netns', 'add', b)
-        steps = [('link', 'add', f'va{tag}', 'type', 'veth', 'peer', 'name', f'vb{tag}'),
-                 ('link', 'set', f'va{tag}', 'netns', a), ('link', 'set', f'vb{tag}', 'netns', b),
-                 ('-n', a, 'addr', 'add', f'{ADDR_A}/24', 'dev', f'va{tag}'),
-                 ('-n', b, 'addr', 'add', f'{ADDR_B}/24', 'dev', f'vb{tag}'),
-                 ('-n', a, 'link', 'set', 'lo', 'up'), ('-n', b, 'link', 'set', 'lo', 'up'),
-                 ('-n', a, 'link', 'set', f'va{tag}', 'up'), ('-n', b, 'link', 'set', f'vb{tag}', 'up')]
+class Lab:
+    """Hosts ``srmH<i><tag>`` (10.203.0.<i>/24) on one Ethernet segment: a bridge in a namespace
+    ``srmL<tag>`` of its own, one veth pair per host. Addresses exist inside the namespaces only."""
+
+    def __init__(self, n_hosts: int) -> None:
+        self.tag = str(os.getpid())[-5:]
+        self.lan = f'srmL{self.tag}'
+        self.hosts = [f'srmH{i}{self.tag}' for i in range(1, n_hosts + 1)]
+        self.addrs = [f'10.203.0.{i}' for i in range(1, n_hosts + 1)]
+        self.created: list[str] = []
+
+    def up(self) -> None:
+        for ns in (self.lan, *self.hosts):
+            res = _ip('netns', 'add', ns)
+            if res.returncode != 0:
+                pytest.skip(f'ip netns not permitted here: {res.stderr.strip()}')
+            self.created.append(ns)
+        br = f'br{self.tag}'
+        steps = [('-n', self.lan, 'link', 'add', br, 'type', 'bridge'),
+                 ('-n', self.lan, 'link', 'set', br, 'up')]
+        for i, (ns, addr) in enumerate(zip(self.hosts, self.addrs, strict=True), start=1):
+            h, port = f'h{i}{self.tag}', f'l{i}{self.tag}'
+            steps += [('link', 'add', h, 'type', 'veth', 'peer', 'name', port),
+                      ('link', 'set', h, 'netns', ns), ('link', 'set', port, 'netns', self.lan),
+                      ('-n', self.lan, 'link', 'set', port, 'master', br),
+                      ('-n', self.lan, 'link', 'set', port, 'up'),
+                      ('-n', ns, 'addr', 'add', f'{addr}/24', 'dev', h),
+                      ('-n', ns, 'link', 'set', 'lo', 'up'), ('-n', ns, 'link', 'set', h, 'up')]
         for step in steps:
             res = _ip(*step)
             if res.returncode != 0:
                 pytest.skip(f'ip {" ".join(step)}: {res.stderr.strip()}')
-        yield a, b
+
+    def down(self) -> None:
+        for ns in self.created:  # deleting a namespace removes its veth ends and the bridge
+            _ip('netns', 'del', ns)
+
+
+@pytest.fixture
+def lab3() -> Iterator[Lab]:
+    """Three hosts: the stand (A), the control room (B) and an intruder (C)."""
+    if shutil.which('ip') is None or shutil.which('unshare') is None:
+        pytest.skip('ip (iproute2) or unshare not installed')
+    lab = Lab(3)
+    try:
+        lab.up()
+        yield lab
     finally:
-        _ip('netns', 'del', a)
-        _ip('netns', 'del', b)
+        lab.down()
+
+
+@pytest.fixture
+def namespaces(lab3: Lab) -> tuple[str, str]:
+    return lab3.hosts[0], lab3.hosts[1]
 
 
 def _in_ns(ns: str, args: list[str], log: Path, env: dict[str, str]) -> subprocess.Popen[bytes]:
