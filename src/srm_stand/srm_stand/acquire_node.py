@@ -35,6 +35,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.duration import Duration
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import FluidPressure
@@ -102,6 +103,12 @@ PARAMETERS: dict[str, tuple[Any, str, tuple[float, float] | None]] = {
     'sample_rate': (0.0, 'Followed CSV/TSV without a time column: sample rate, Hz.', (0.0, 1e7)),
     'unit': ('', 'Followed file: pressure unit when the header has none (Pa, kPa, MPa, bar, psi).', None),
     'poll_period': (0.05, 'Followed file: how often it is checked for new data, s.', (0.001, 60.0)),
+    'ack_window': (
+        32,
+        'Every this many blocks on a topic, wait until the subscribers acknowledged them (a slow subscriber '
+        'then back-pressures the TCP sender instead of losing blocks); 0 = never wait.',
+        (0, 100000),
+    ),
     'diagnostics_rate': (1.0, 'Rate of the acquisition status on /diagnostics, Hz.', (0.01, 100.0)),
     'wait_for_subscribers': (
         0,
@@ -117,6 +124,16 @@ PARAMETERS: dict[str, tuple[Any, str, tuple[float, float] | None]] = {
     ),
     'stats_file': ('', 'Write the acquisition counters as JSON here at exit.', None),
 }
+
+
+def _log_at(log: Any, level: str, text: str) -> None:
+    # one call site per severity: rclpy refuses a call site whose severity changes
+    if level == 'info':
+        log.info(text)
+    elif level == 'warn':
+        log.warning(text)
+    else:
+        log.error(text)
 
 
 class _Publishers:
@@ -149,6 +166,20 @@ class _Publishers:
         self._decim: dict[str, tuple[str, Decimator]] = {}
         self._fluid, self._wrench = FluidPressure(), WrenchStamped()
         self.published = 0
+        self._window = int(p['ack_window'])
+        self._unacked: dict[str, int] = {}
+        self.ack_waits = 0
+
+    def _wait_acked(self, pub: Any) -> None:
+        """Block (the consumer thread, hence the TCP sender) until the subscribers took the blocks."""
+        t0 = time.monotonic()
+        while pub.get_subscription_count() > 0 and not self.node.stop_requested:
+            if pub.wait_for_all_acked(Duration(seconds=1.0)):
+                break
+            self.node.get_logger().warning(
+                f'{pub.topic_name}: a subscriber has not acknowledged for {time.monotonic() - t0:.0f} s; '
+                'the sender is held back', throttle_duration_sec=10)
+        self.ack_waits += 1
 
     # -- Sink ------------------------------------------------------------------------------
     def record_start(self, rs: RecordStart) -> None:
@@ -187,6 +218,12 @@ class _Publishers:
         m.samples = array.array('d', block.samples.astype('<f8', copy=False).tobytes())
         pub.publish(m)
         self.published += 1
+        if self._window:
+            n = self._unacked.get(topic, 0) + 1
+            if n >= self._window:
+                n = 0
+                self._wait_acked(pub)
+            self._unacked[topic] = n
         if block.quantity in ('pressure', 'force'):
             self._derive(block)
 
@@ -218,6 +255,7 @@ class _Publishers:
 
     def gap(self, gap: Gap) -> None:
         self.node.get_logger().error(gap.text())
+        self.node.exit_code = EXIT_INCOMPLETE  # read by run_node when spinning stops
         st = DiagnosticStatus(
             level=DiagnosticStatus.ERROR,
             name=f'srm_acquire: {gap.sensor_id}',
@@ -234,8 +272,7 @@ class _Publishers:
         self._diag([st])
 
     def notice(self, notice: Notice) -> None:
-        log = self.node.get_logger()
-        {'info': log.info, 'warn': log.warning}.get(notice.level, log.error)(notice.text)
+        _log_at(self.node.get_logger(), notice.level, notice.text)
         if notice.level != 'info':
             level = DiagnosticStatus.WARN if notice.level == 'warn' else DiagnosticStatus.ERROR
             self._diag([DiagnosticStatus(level=level, name='srm_acquire: source', message=notice.text)])
@@ -306,8 +343,7 @@ class AcquireNode(GraphNode):
             self.declare_parameter(name, default, ParameterDescriptor(**kw))
 
     def _log(self, level: str, text: str) -> None:
-        log = self.get_logger()
-        {'info': log.info, 'warn': log.warning}.get(level, log.error)(text)
+        _log_at(self.get_logger(), level, text)
 
     # -- start-up ------------------------------------------------------------------------------
     def on_start(self) -> None:
@@ -349,6 +385,8 @@ class AcquireNode(GraphNode):
         a = self.acq.assembler
         while not self.stop_requested:
             if a.sessions and a.session_id is None and self.acq.wait_idle(0.2):
+                if self.acq.stats()['samples_missing'] or self.acq.queue.overflow_frames:
+                    self.exit_code = EXIT_INCOMPLETE
                 self.done.set()
                 return
             time.sleep(0.05)
@@ -393,6 +431,8 @@ class AcquireNode(GraphNode):
         if not self._started:
             return
         s = self.acq.stats()
+        if s['overflow_frames']:
+            self.exit_code = EXIT_INCOMPLETE
         level = (
             DiagnosticStatus.ERROR
             if s['samples_missing'] or s['overflow_frames']
@@ -442,8 +482,6 @@ class AcquireNode(GraphNode):
         try:
             pub = self.pubs.block_pubs[topics.STAND_PRESSURE_BLOCK.name]
             if pub.get_subscription_count():
-                from rclpy.duration import Duration
-
                 for p in self.pubs.block_pubs.values():
                     p.wait_for_all_acked(Duration(seconds=2.0))
         except Exception:

@@ -197,6 +197,10 @@ class Acquisition:
                     drop(str(exc))
             except SrmStandError as exc:  # a firing bag cannot be written: say so, keep acquiring
                 self._dispatch([Notice('error', str(exc))])
+            except Exception as exc:
+                self.errors += 1
+                self.last_error = f'{type(exc).__name__}: {exc}'
+                self._log('error', f'internal error while handling a {kind} frame: {self.last_error}')
 
     def _dispatch(self, events: list[Any]) -> None:
         with self.lock:
