@@ -124,7 +124,7 @@ def test_shipped_313k_one_high_frequency_small_amplitude_zone_with_mean_shift():
     assert len(s['events']) == 1
     ev = s['events'][0]
     assert ev['level_name'] == 'PERTURBED' and ev['peak_amplitude_ratio'] < 0.05
-    assert ev['peak_frequency'] > 100.0 and ev['nearest_mode'] >= 1
+    assert ev['peak_frequency'] > 100.0 and ev['nearest_mode'] >= 1 and ev['mode_kind'] == 'axial'
     assert 0.5e6 < ev['max_dc_shift'] < 1.5e6  # paper: about 1 MPa
 
 
@@ -136,6 +136,40 @@ def test_shipped_233k_two_low_frequency_zones_in_the_first_half():
         assert ev['peak_frequency'] < 100.0 and ev['median_frequency'] < 100.0
         assert ev['end'] < burn_end / 2 + 0.1
     assert s['events'][0]['end'] <= s['events'][1]['start']
+
+
+@pytest.mark.parametrize(
+    'name', ['sprm01_233K_lf_two_zones', 'sprm01_233K_violent', 'sprm01_313K_hf', 'sprm01_288K_nominal']
+)
+def test_shipped_firings_zones_rates_and_mode_kinds_match_their_scenario(name):
+    """Every scenario zone whose limit cycle reaches a threshold is one event; its edges are
+    where the scenario's envelope crosses that threshold, its rates the scenario's."""
+    import numpy as np
+
+    from srm_stand.acoustics import amplitude_envelope
+    from srm_stand.synthetic import load_scenario
+
+    sc = load_scenario(name)
+    s = _shipped(name)
+    expected = [z for z in sc.zones if z.limit_ptp >= 0.02]
+    assert len(s['events']) == len(expected)
+    t = np.arange(0.0, 3.0, 1e-5)
+    for ev, z in zip(s['events'], expected, strict=True):
+        thr = 0.05 if z.limit_ptp >= 0.05 else 0.02
+        assert ev['level_name'] == ('UNSTABLE' if thr == 0.05 else 'PERTURBED')
+        assert ev['edge_method'] == 'envelope' and ev['edge_threshold'] == thr
+        above = t[amplitude_envelope(t, z) >= thr] + sc.pre_trigger  # record time: t = 0 at the first sample
+        f0 = ev['median_frequency']
+        tol = max(0.01, 1.0 / f0)
+        assert abs(ev['start'] - above[0]) <= tol and abs(ev['end'] - above[-1]) <= tol
+        assert ev['growth_rate'] == pytest.approx(z.growth_rate, rel=0.10)
+        # a 3.2 % zone decays into the noise within 30 ms: 15 % there
+        assert ev['decay_rate'] == pytest.approx(z.decay_rate, rel=0.10 if z.limit_ptp >= 2 * thr else 0.15)
+        assert ev['limit_amplitude_ratio'] == pytest.approx(z.limit_ptp, rel=0.05)
+        if z.mode is None:
+            assert ev['mode_kind'] == 'bulk' and ev['nearest_mode'] == 0  # 48 Hz is not the 260 Hz mode 1
+        else:
+            assert ev['mode_kind'] == 'axial' and ev['nearest_mode'] == z.mode
 
 
 def test_shipped_233k_violent_unstable_with_large_mean_deviation():

@@ -271,13 +271,14 @@ def test_settings_that_cannot_be_met_fall_back_with_a_notice():
         'smoothing_sigma 0.05 s: kernel (+-4 sigma) exceeds the 0.2048 s window at 20000 Hz; using 0.02559 s',
         'amplitude_window 0.5 s exceeds the 0.2048 s window at 20000 Hz; using 0.2048 s',
     ]
-    assert cfg.smoothing_sigma == pytest.approx(2047 / 80000) and cfg.amplitude_window == pytest.approx(0.2048)
+    assert cfg.smoothing_sigma == pytest.approx(2047 / 80000)
+    assert cfg.amplitude_window == pytest.approx(0.2048)
     cfg, notes = AnalysisConfig().for_rate(2000.0)
     assert notes == [
         'bandpass_high 1500 Hz is above 0.45 fs at 2000 Hz; using 900 Hz',
         'band_high 1500 Hz is above 0.45 fs at 2000 Hz; using 900 Hz',
     ]
-    with pytest.raises(AnalysisConfigError, match=r'bandpass_low 20 Hz is not below 0.45 fs = 13.5 Hz at 30 Hz'):
+    with pytest.raises(AnalysisConfigError, match=r'bandpass_low 20 Hz is not below 0.45 fs = 13.5 Hz at 30'):
         AnalysisConfig().for_rate(30.0)
     with pytest.raises(AnalysisConfigError, match=r'window 0.001 s is 10 samples at 10000 Hz \(at least 16'):
         AnalysisConfig(window_duration=0.001, hop_duration=0.0005).for_rate(1e4)

@@ -321,7 +321,8 @@ def _text(summary: dict[str, Any]) -> str:
             continue
         st = s.get('settings') or {}
         lines.append(
-            f'sensor {sid}: {len(s["events"])} event(s); max p2p/mean {_num(s["max_amplitude_ratio"], ".4f")} '
+            f'sensor {sid}: {len(s["events"])} event(s); '
+            f'max p2p/mean {_num(s["max_amplitude_ratio"], ".4f")} '
             f'at {_num(s["max_amplitude_ratio_time"], ".3f", "s")} '
             f'({_num(s["max_amplitude_ratio_frequency"], ".1f", "Hz")}); '
             f'max DC shift {_num(s["max_dc_shift_relative"], "+.4f")} '
