@@ -27,7 +27,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure
 
 from srm_analysis.detection import LEVEL_NAMES, PERTURBED, UNSTABLE, Event, flag_names
@@ -45,7 +45,7 @@ from srm_interfaces.msg import (
     Spectrum,
 )
 from srm_stand import topics
-from srm_stand.base_node import GraphNode, run_node
+from srm_stand.base_node import GraphNode, qos_profile, run_node
 from srm_stand.errors import DataFileError
 
 __all__ = ['PARAMETERS', 'AnalysisNode', 'main']
@@ -129,29 +129,40 @@ class AnalysisNode(GraphNode):
         self.idle_timeout = float(p('idle_timeout').value)
         self.firing: FiringInfo | None = None
         self.analyzer = self._make_analyzer()
-        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
         )
-        events_qos = QoSProfile(
-            depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-        )
+        t = topics
         self.pub_spectrum = self.create_publisher(
-            Spectrum,
-            topics.ANALYSIS_SPECTRUM.name,
-            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+            Spectrum, t.ANALYSIS_SPECTRUM.name, qos_profile(t.ANALYSIS_SPECTRUM)
         )
-        self.pub_status = self.create_publisher(InstabilityStatus, topics.ANALYSIS_STATUS.name, reliable)
-        self.pub_event = self.create_publisher(InstabilityEvent, topics.ANALYSIS_EVENTS.name, events_qos)
-        self.pub_mean = self.create_publisher(FluidPressure, topics.ANALYSIS_MEAN_PRESSURE.name, reliable)
-        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name, 10)
-        self.pub_response = self.create_publisher(ResponsePrediction, topics.ANALYSIS_RESPONSE.name, 10)
+        self.pub_status = self.create_publisher(
+            InstabilityStatus, t.ANALYSIS_STATUS.name, qos_profile(t.ANALYSIS_STATUS)
+        )
+        self.pub_event = self.create_publisher(
+            InstabilityEvent, t.ANALYSIS_EVENTS.name, qos_profile(t.ANALYSIS_EVENTS)
+        )
+        self.pub_mean = self.create_publisher(
+            FluidPressure, t.ANALYSIS_MEAN_PRESSURE.name, qos_profile(t.ANALYSIS_MEAN_PRESSURE)
+        )
+        self.pub_diag = self.create_publisher(DiagnosticArray, t.DIAGNOSTICS.name, qos_profile(t.DIAGNOSTICS))
+        self.pub_response = self.create_publisher(
+            ResponsePrediction, t.ANALYSIS_RESPONSE.name, qos_profile(t.ANALYSIS_RESPONSE)
+        )
         self.publish_response_enabled = bool(p('publish_response').value)
         self._warned: set[str] = set()
-        self.create_subscription(SampleBlock, topics.STAND_PRESSURE_BLOCK.name, self._on_block, reliable)
+        # keep-all: a block waiting in our queue is not acknowledged, so a fast replay is slowed
+        # down to our pace instead of overwriting blocks we have not taken yet
+        keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+        self._block_sub = self.create_subscription(
+            SampleBlock, topics.STAND_PRESSURE_BLOCK.name, self._on_block, keep_all
+        )
         self.create_subscription(FiringInfo, topics.STAND_FIRING.name, self._on_firing, latched)
         self.create_subscription(ReplayStatus, topics.REPLAY_STATUS.name, self._on_replay, 10)
         self._last: dict[str, Status] = {}
+        self._next_index: dict[str, int] = {}  # sensor -> first_index expected next (continuity)
+        self._expected_blocks: int | None = None  # from the FINISHED replay status
+        self._finished_at = 0.0
         self._last_block = 0.0
         self._open_data = False
         self._spectrum_count = 0
@@ -225,10 +236,60 @@ class AnalysisNode(GraphNode):
         )
 
     def _on_replay(self, msg: ReplayStatus) -> None:
-        if msg.state == ReplayStatus.STATE_FINISHED and self._open_data:
+        if msg.state != ReplayStatus.STATE_FINISHED or self.graph_done:
+            return
+        counts = dict(zip(msg.topic_names, msg.topic_counts, strict=False))
+        self._expected_blocks = int(counts.get(self._block_sub.topic_name, 0))
+        self._finished_at = time.monotonic()
+        self._check_finished()
+
+    def _check_finished(self) -> None:
+        """At the replay's end: all its blocks taken -> end of data; nothing for us -> say so once."""
+        if self._expected_blocks is None or self.graph_done:
+            return
+        got = self.consumed.get(self._block_sub.topic_name, 0)
+        if got < self._expected_blocks:
+            if time.monotonic() - self._finished_at > max(self.idle_timeout, 1.0):
+                self._problem(f'{self._block_sub.topic_name}: received {got} of the {self._expected_blocks} '
+                              'blocks the replay published: the analysis is INCOMPLETE')
+            else:
+                return  # the rest is still in our queue
+        if self._expected_blocks == 0 and got == 0:
+            name = self._block_sub.topic_name
+            self.get_logger().info(f'the replay published no {name}: nothing to analyse')
+        if self._open_data:
             self.end_of_data('end_of_data')
+        self.results['blocks'] = got
+        self.results['complete'] = not self.problems
+        self.mark_done()
+
+    def _problem(self, text: str) -> None:
+        """A result that must not be trusted: logged as an error, reported to the launcher."""
+        if text not in self.problems:
+            self.problems.append(text)
+            self.get_logger().error(text)
+
+    def _check_continuity(self, msg: SampleBlock) -> None:
+        """First-sample index and stamps of the stream: a late start or a gap is a problem."""
+        sid, first = msg.sensor_id, int(msg.first_index)
+        expected = self._next_index.get(sid)
+        if expected is None:
+            f = self.firing
+            if f is not None:
+                start = int(f.header.stamp.sec) * 1_000_000_000 + int(f.header.stamp.nanosec)
+                stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+                block_ns = len(msg.samples) / max(float(msg.sample_rate), 1e-9) * 1e9
+                if start > 0 and stamp - start > 1.5 * block_ns:
+                    self._problem(f'{sid}: pressure record began {(stamp - start) * 1e-9:.3f} s after the '
+                                  f'start of the firing (first block index {first}): '
+                                  'the analysis is INCOMPLETE')
+        elif first > expected:
+            self._problem(f'{sid}: gap of {first - expected} samples in the pressure blocks at index '
+                          f'{expected}: the analysis is INCOMPLETE')
+        self._next_index[sid] = max(first + len(msg.samples), expected or 0)
 
     def _on_block(self, msg: SampleBlock) -> None:
+        self._check_continuity(msg)
         try:
             block = _MsgBlock(msg)
             result = self.analyzer.feed(block)
@@ -244,8 +305,11 @@ class AnalysisNode(GraphNode):
         for st in result.statuses:
             self._publish_status(st)
         self._publish_events(result.events)
+        if self._expected_blocks is not None:
+            self._check_finished()
 
     def _on_timer(self) -> None:
+        self._check_finished()
         if (
             self._open_data
             and self.idle_timeout > 0

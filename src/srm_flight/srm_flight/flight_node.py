@@ -29,7 +29,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from srm_flight.atmosphere import isa_scalar
 from srm_flight.dynamics import State
@@ -37,9 +37,9 @@ from srm_flight.errors import FlightError, FlightInputError
 from srm_flight.rocket import load_rocket
 from srm_flight.thrust import ThrustTable, load_thrust
 from srm_flight.trajectory import Flight, FlightResult, Phase, Summary, check_elevation, simulate
-from srm_interfaces.msg import FiringInfo, FlightState, FlightSummary
+from srm_interfaces.msg import FiringInfo, FlightState, FlightSummary, ReplayStatus
 from srm_stand import topics
-from srm_stand.base_node import GraphNode, run_node
+from srm_stand.base_node import GraphNode, qos_profile, run_node
 
 __all__ = ['FlightNode', 'decode_wrench_stamped', 'main']
 
@@ -148,17 +148,21 @@ class FlightNode(GraphNode):
             f'{self.rocket.name}: {stab.describe()}'
         )
 
-        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
         )
-        self.pub_state = self.create_publisher(FlightState, topics.FLIGHT_STATE.name, reliable)
-        self.pub_path = self.create_publisher(Path, topics.FLIGHT_PATH.name, QoSProfile(depth=1))
-        self.pub_summary = self.create_publisher(FlightSummary, topics.FLIGHT_SUMMARY.name, latched)
+        self.pub_state = self.create_publisher(
+            FlightState, topics.FLIGHT_STATE.name, qos_profile(topics.FLIGHT_STATE)
+        )
+        self.pub_path = self.create_publisher(Path, topics.FLIGHT_PATH.name, qos_profile(topics.FLIGHT_PATH))
+        self.pub_summary = self.create_publisher(
+            FlightSummary, topics.FLIGHT_SUMMARY.name, qos_profile(topics.FLIGHT_SUMMARY)
+        )
         # /stand/thrust at 1 kHz: one executor callback per message would cost a third of a
         # core in rclpy, so the subscription lives on a helper node that is never spun and a
         # 20 Hz timer drains it, reading stamp and force.x from the raw CDR in place. Its
-        # reader keeps up to 1000 samples (1 s) so the burnout completion loses nothing.
+        # reader keeps every sample it has not taken yet (keep-all: a sample waiting in the
+        # queue is not acknowledged, so a fast replay waits for us instead of losing thrust).
         self._rx_node = rclpy.create_node(
             'flight_thrust_rx', context=self.context, start_parameter_services=False
         )
@@ -166,11 +170,16 @@ class FlightNode(GraphNode):
             WrenchStamped,
             topics.STAND_THRUST.name,
             lambda _msg: None,
-            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
+            QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE),
             raw=True,
         )
+        self.watch_endpoint(self._thrust_sub)
         self.create_timer(0.05, self._on_timer)
         self.create_subscription(FiringInfo, topics.STAND_FIRING.name, self._on_firing, latched)
+        self.create_subscription(ReplayStatus, topics.REPLAY_STATUS.name, self._on_replay, 10)
+        self.firing: FiringInfo | None = None
+        self._expected_thrust: int | None = None  # from the FINISHED replay status
+        self._replay_seen = -math.inf  # wall time of the last status of a playing replay
         self._reset()
         self.get_logger().info(
             f'flight node ready: elevation {self.elevation_deg:g} deg, rocket {self.rocket_name}'
@@ -179,6 +188,8 @@ class FlightNode(GraphNode):
     # -- bookkeeping ------------------------------------------------------------------------
     def _reset(self) -> None:
         self.mode = _WAITING
+        self.first_ns: int | None = None  # stamp of the first thrust sample of this record
+        self.incomplete: list[str] = []  # why this flight cannot be trusted (empty = complete)
         self.flight: Flight | None = None
         self.table: ThrustTable | None = None
         self.t0_ns = 0
@@ -203,6 +214,10 @@ class FlightNode(GraphNode):
             self._warn(str(w.message)[:60], str(w.message))
 
     def _on_firing(self, msg: FiringInfo) -> None:
+        first, self.firing = self.firing is None, msg
+        if first and self.first_ns is not None:  # the firing came in after the first thrust samples
+            self._check_start(self.first_ns)
+            return
         if self.mode != _FLYING:
             self.get_logger().info(
                 f'new firing: motor {msg.motor!r}, T_i {msg.grain_temperature:g} K, scenario {msg.scenario!r}'
@@ -225,6 +240,7 @@ class FlightNode(GraphNode):
                 taken = sub.handle.take_message(sub.msg_type, True)
             if taken is None:
                 return
+            self.count_consumed_message(sub.topic_name)
             self._on_thrust_raw(taken[0])
 
     def destroy_node(self) -> None:
@@ -258,6 +274,13 @@ class FlightNode(GraphNode):
                 f'/stand/thrust: gap of {(ns - self.last_ns) * 1e-6:.1f} ms in the thrust '
                 'stream: bridged linearly',
             )
+            self._incomplete(
+                f'gap of {(ns - self.last_ns) * 1e-6:.1f} ms in the thrust at '
+                f't = {(self.last_ns - self.t0_ns) * 1e-9:.3f} s'
+            )
+        if self.first_ns is None:
+            self.first_ns = ns
+            self._check_start(ns)
         self.last_ns = ns
         self.last_wall = time.monotonic()
         if self.mode == _WAITING:
@@ -281,7 +304,22 @@ class FlightNode(GraphNode):
             self._advance(t_int)
             self.next_state_t = t_int + self.state_dt
 
+    def _incomplete(self, reason: str) -> None:
+        if reason not in self.incomplete:
+            self.incomplete.append(reason)
+
+    def _check_start(self, ns: int) -> None:
+        """The first thrust sample must be at the start of the firing (not seconds into it)."""
+        f = self.firing
+        if f is None:
+            return
+        start = int(f.header.stamp.sec) * 1_000_000_000 + int(f.header.stamp.nanosec)
+        if start > 0 and (ns - start) * 1e-9 > self.max_gap:
+            self._incomplete(f'thrust record began {(ns - start) * 1e-9:.3f} s after the start of the firing')
+
     def _ignite(self, ns: int, F: float) -> None:
+        if self.prev_sample is None:
+            self._incomplete(f'thrust record began after ignition (first sample already {F:.0f} N)')
         t0_ns, F0 = self.prev_sample if self.prev_sample is not None else (ns, F)
         self.t0_ns = t0_ns
         self.table = ThrustTable([0.0], [F0])
@@ -308,6 +346,9 @@ class FlightNode(GraphNode):
         except FlightError as exc:
             self.get_logger().error(f'flight integration failed: {exc}; waiting for the next firing')
             self.mode = _DONE
+            self.problems.append(f'flight integration failed: {exc}'.splitlines()[0])
+            self.results['status'] = 'FAILED'
+            self.mark_done()
             return
         self._publish_state()
         now = time.monotonic()
@@ -315,10 +356,40 @@ class FlightNode(GraphNode):
             self.last_path_wall = now
             self.pub_path.publish(self._path_msg(self.path_poses))
 
+    def _on_replay(self, msg: ReplayStatus) -> None:
+        if msg.state in (ReplayStatus.STATE_PLAYING, ReplayStatus.STATE_PAUSED):
+            self._replay_seen = time.monotonic()
+        elif msg.state == ReplayStatus.STATE_FINISHED and self._expected_thrust is None:
+            counts = dict(zip(msg.topic_names, msg.topic_counts, strict=False))
+            self._expected_thrust = int(counts.get(self._thrust_sub.topic_name, 0))
+
     def _on_timer(self) -> None:
         self._drain_thrust()
-        if self.mode == _FLYING and time.monotonic() - self.last_wall > self.timeout:
-            self.get_logger().info(f'/stand/thrust silent for {self.timeout:g} s: end of stream = burnout')
+        name = self._thrust_sub.topic_name
+        if self._expected_thrust is not None and self.consumed.get(name, 0) >= self._expected_thrust:
+            # the replay has finished and we have every sample it published
+            if self.mode == _FLYING:
+                self._incomplete(f'the replay ended {self._t_last():.3f} s after ignition, before burnout')
+                self._complete(self.last_above)
+            elif self.mode == _WAITING and not self.graph_done:
+                what = 'no thrust' if self._expected_thrust == 0 else 'no ignition in the thrust'
+                self.get_logger().info(f'the replay published {what} on {name}: nothing to fly')
+                self.results['status'] = 'NONE'
+                self.mark_done()
+        elif (self.mode == _FLYING and time.monotonic() - self.last_wall > self.timeout
+              and time.monotonic() - self._replay_seen > self.timeout):
+            self._incomplete(f'{name} stopped {self._t_last():.3f} s after ignition, before burnout '
+                             f'(silent for {self.timeout:g} s)')
+            self._complete(self.last_above)
+
+    def _t_last(self) -> float:
+        return ((self.last_ns or self.t0_ns) - self.t0_ns) * 1e-9
+
+    def on_shutdown(self, executor: Any) -> None:
+        """Stopped in flight: publish the shortened flight, marked INCOMPLETE."""
+        self._drain_thrust()
+        if self.mode == _FLYING:
+            self._incomplete(f'the graph stopped {self._t_last():.3f} s after ignition, before burnout')
             self._complete(self.last_above)
 
     # -- output -------------------------------------------------------------------------------
@@ -377,6 +448,9 @@ class FlightNode(GraphNode):
             self._log_warnings(caught)
         except FlightError as exc:
             self.get_logger().error(f'flight not completed: {exc}')
+            self.problems.append(f'flight not completed: {exc}'.splitlines()[0])
+            self.results['status'] = 'FAILED'
+            self.mark_done()
             return
         dec = result.decimated(2000)
         self.pub_path.publish(
@@ -405,11 +479,20 @@ class FlightNode(GraphNode):
         )
         self.pub_summary.publish(self._summary_msg(result))
         s = result.summary
-        self.get_logger().info(
+        text = (
             f'impact: range {s.range:.1f} m, apogee {s.apogee:.1f} m, burnout speed '
             f'{s.burnout_speed:.1f} m/s, max |alpha| {math.degrees(s.max_alpha):.2f} deg, '
             f'time of flight {s.flight_time:.2f} s'
         )
+        self.results.update(status='INCOMPLETE' if self.incomplete else 'COMPLETE', range=s.range,
+                            apogee=s.apogee, reason='; '.join(self.incomplete))
+        if self.incomplete:
+            reason = '; '.join(self.incomplete)
+            self.problems.append(f'flight INCOMPLETE: {reason}')
+            self.get_logger().error(f'flight INCOMPLETE ({reason}): {text} is that of a shortened flight')
+        else:
+            self.get_logger().info(text)
+        self.mark_done()
 
     def _summary_msg(self, result: FlightResult) -> FlightSummary:
         s = result.summary
@@ -425,7 +508,9 @@ class FlightNode(GraphNode):
         msg.total_impulse = s.total_impulse
         msg.statically_stable = s.statically_stable
         msg.rocket = self.rocket.source
-        msg.thrust_source = topics.STAND_THRUST.name
+        msg.thrust_source = self._thrust_sub.topic_name
+        msg.status = FlightSummary.STATUS_INCOMPLETE if self.incomplete else FlightSummary.STATUS_COMPLETE
+        msg.status_reason = '; '.join(self.incomplete)
         msg.reference_source = self.reference_source
         ref = self.reference
         msg.has_reference = ref is not None

@@ -37,3 +37,12 @@ float64 d_rail_exit_speed
 string rocket
 string thrust_source
 string reference_source
+
+# Whether this flight can be trusted (issue 9). COMPLETE: the thrust record began before
+# ignition, had no gap and ended with a burnout. INCOMPLETE: it began after ignition, had a
+# gap, or stopped before burnout (the stream went silent, the graph stopped); the numbers
+# above are then those of a shortened flight and status_reason says why.
+uint8 STATUS_COMPLETE = 0
+uint8 STATUS_INCOMPLETE = 1
+uint8 status
+string status_reason

@@ -25,3 +25,8 @@ uint32 loop_count
 uint64 blocks_published
 uint64 samples_published
 uint64 messages_published
+
+# Messages published so far per topic (end-to-end accounting: a consumer that has received
+# fewer once the state is FINISHED has lost messages). Same order in both arrays.
+string[] topic_names
+uint64[] topic_counts

@@ -24,13 +24,20 @@ command's module (:mod:`srm_stand.cli`), so ``srm --help`` stays fast.
 
 from __future__ import annotations
 
+import inspect
+import itertools
+import json
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any, TextIO
 
 import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.duration import Duration
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
@@ -39,14 +46,17 @@ from rclpy.exceptions import (
 )
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import String
 
 from srm_stand.errors import NetworkError, SecurityError
+from srm_stand.graph_check import hidden
 from srm_stand.network import configure_process
-from srm_stand.topics import Topic
+from srm_stand.topics import READY, Topic
 
-__all__ = ['PARAMETER_ERRORS', 'STOP_SIGNALS', 'GraphNode', 'qos_profile', 'run_node']
+__all__ = ['PARAMETER_ERRORS', 'STOP_SIGNALS', 'CountingPublisher', 'GraphNode', 'qos_profile', 'run_node']
 
 #: Signals that stop a node cleanly (SIGHUP: the terminal or SSH session went away).
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -64,8 +74,33 @@ def qos_profile(topic: Topic, *, depth: int | None = None) -> QoSProfile:
         durability=DurabilityPolicy.TRANSIENT_LOCAL if topic.transient_local else DurabilityPolicy.VOLATILE)
 
 
+class CountingPublisher(Publisher):
+    """A publisher that counts the messages it published (end-to-end accounting)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._counter = itertools.count(1)
+        #: messages published so far
+        self.count = 0
+
+    def publish(self, msg: Any) -> None:
+        """Publish ``msg`` (a message or its serialized bytes) and count it."""
+        super().publish(msg)
+        self.count = next(self._counter)  # atomic under the GIL: safe from several threads
+
+
 class GraphNode(Node):
     """Base class of the srm-stand nodes: what :func:`run_node` drives.
+
+    Besides the life cycle (:meth:`on_start`, :meth:`on_shutdown`, :attr:`done`) it keeps
+    the node's part of the graph's bookkeeping:
+
+    * every publisher it creates is a :class:`CountingPublisher`; every subscription
+      callback counts what it took (:attr:`consumed`, unless ``count_consumed`` is False);
+    * :meth:`readiness` (matched endpoints per topic) is published on the hidden latched
+      topic ``/_srm/ready`` whenever it changes (the replay's start-up barrier reads it);
+    * at exit the counts and :attr:`problems` go to the JSON file of the parameter
+      ``graph_stats_file`` (the launcher's accounting table).
 
     Attributes
     ----------
@@ -76,13 +111,139 @@ class GraphNode(Node):
         Exit code :func:`run_node` returns after a normal end.
     stop_requested : bool
         True once a stop signal arrived.
+    consumed : dict
+        Topic -> messages taken by this node's subscriptions.
+    problems : list of str
+        Results that must not be trusted (e.g. an INCOMPLETE flight): the launcher exits
+        non-zero when a node reports any.
+    results : dict
+        Short live results for the run statistics (e.g. the flight status).
     """
 
+    #: count the messages each subscription callback takes (the recorder counts its bag)
+    count_consumed = True
+
     def __init__(self, node_name: str, **kwargs: Any) -> None:
+        self.consumed: dict[str, int] = {}
+        self.problems: list[str] = []
+        self.results: dict[str, Any] = {}
+        self.graph_done = False
+        self._extra_endpoints: list[Any] = []
         super().__init__(node_name, **kwargs)
         self.done = threading.Event()
         self.exit_code = 0
         self.stop_requested = False
+        self._stats_file = str(self.declare_parameter('graph_stats_file', '', ParameterDescriptor(
+            description="write the per-topic counts as JSON here at exit (srm run / srm demo); '' = none"
+        )).value)
+        self._ready_pub = super().create_publisher(String, READY.name, qos_profile(READY))
+        self._last_report = ''
+        self._ready_timer = self.create_timer(0.05, self._publish_readiness)
+
+    # -- endpoints ----------------------------------------------------------------------
+    def create_publisher(self, msg_type: Any, topic: str, qos_profile: Any, **kwargs: Any) -> Any:
+        """Create a counting publisher (rclpy's own topics stay plain)."""
+        if not hidden(topic):
+            kwargs.setdefault('publisher_class', CountingPublisher)
+        return super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+
+    def create_subscription(self, msg_type: Any, topic: str, callback: Callable[[Any], None],
+                            qos_profile: Any, **kwargs: Any) -> Any:
+        """Create a subscription whose callback counts the messages it takes."""
+        if not self.count_consumed or hidden(topic):
+            return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+        holder: list[Any] = []
+        consumed = self.consumed
+
+        def count() -> None:
+            name = holder[0].topic_name
+            consumed[name] = consumed.get(name, 0) + 1
+
+        # rclpy passes the message info only to a callback that takes two arguments
+        if len(inspect.signature(callback).parameters) >= 2:
+            def counted(msg: Any, info: Any) -> None:
+                count()
+                callback(msg, info)
+        else:
+            def counted(msg: Any) -> None:  # type: ignore[misc]
+                count()
+                callback(msg)
+
+        sub = super().create_subscription(msg_type, topic, counted, qos_profile, **kwargs)
+        holder.append(sub)
+        return sub
+
+    def watch_endpoint(self, endpoint: Any) -> None:
+        """Report ``endpoint`` (a publisher or subscription of a helper node) in :meth:`readiness`."""
+        self._extra_endpoints.append(endpoint)
+
+    def count_consumed_message(self, topic: str, n: int = 1) -> None:
+        """Count ``n`` messages taken on ``topic`` outside a subscription callback."""
+        self.consumed[topic] = self.consumed.get(topic, 0) + n
+
+    def published_counts(self) -> dict[str, int]:
+        """Topic -> messages published by this node (all its counting publishers)."""
+        counts: dict[str, int] = {}
+        for pub in [*self.publishers, *self._extra_endpoints]:
+            if isinstance(pub, CountingPublisher):
+                counts[pub.topic_name] = counts.get(pub.topic_name, 0) + pub.count
+        return counts
+
+    def readiness(self) -> dict[str, Any]:
+        """This node's report for the start-up barrier: matched endpoints per topic."""
+        pubs: dict[str, int] = {}
+        subs: dict[str, int] = {}
+        for ep in [*self.publishers, *self.subscriptions, *self._extra_endpoints]:
+            name = ep.topic_name
+            if hidden(name):
+                continue
+            if isinstance(ep, Publisher):
+                pubs[name] = min(pubs.get(name, 1 << 30), ep.get_subscription_count())
+            else:
+                subs[name] = min(subs.get(name, 1 << 30), ep.get_publisher_count())
+        return {'node': self.get_name(), 'pubs': pubs, 'subs': subs, 'done': self.graph_done}
+
+    def _publish_readiness(self) -> None:
+        text = json.dumps(self.readiness(), sort_keys=True)
+        if text != self._last_report:
+            self._last_report = text
+            self._ready_pub.publish(String(data=text))
+
+    # -- accounting ----------------------------------------------------------------------
+    def mark_done(self) -> None:
+        """This node has finished its work for the run (the launcher may stop it now)."""
+        if not self.graph_done:
+            self.graph_done = True
+            self._publish_readiness()
+            self.write_graph_stats()
+
+    def write_graph_stats(self) -> None:
+        """Write the counts, results and problems to ``graph_stats_file`` (if set)."""
+        if not self._stats_file:
+            return
+        data = {'node': self.get_name(), 'published': self.published_counts(),
+                'consumed': dict(self.consumed), 'results': self.results,
+                'problems': list(self.problems), 'done': self.graph_done,
+                'time': time.time()}
+        path = Path(self._stats_file)
+        tmp = path.with_suffix('.tmp')
+        tmp.write_text(json.dumps(data, indent=1, default=str))
+        tmp.replace(path)
+
+    def flush_publishers(self, timeout: float = 2.0) -> None:
+        """Wait (at most ``timeout`` s in all) until every subscriber acknowledged what we published."""
+        t_end = time.monotonic() + timeout
+        for pub in list(self.publishers):
+            if not isinstance(pub, CountingPublisher) or pub.count == 0:
+                continue
+            left = t_end - time.monotonic()
+            if left <= 0 or not rclpy.ok():
+                return
+            try:
+                if pub.get_subscription_count() > 0:
+                    pub.wait_for_all_acked(Duration(seconds=left))
+            except Exception:  # best effort at shutdown
+                return
 
     def request_stop(self) -> None:
         """Ask the spin loop to stop (safe to call from a signal handler)."""
@@ -181,8 +342,12 @@ def run_node(factory: Callable[[], GraphNode], *, name: str, ros_args: Sequence[
                 try:
                     if executor is not None and rclpy.ok():
                         node.on_shutdown(executor)
+                        node.flush_publishers()
                 finally:
-                    node.destroy_node()
+                    try:
+                        node.write_graph_stats()
+                    finally:
+                        node.destroy_node()
             rclpy.try_shutdown()
     finally:
         for s, h in previous.items():

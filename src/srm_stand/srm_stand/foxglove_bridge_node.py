@@ -46,6 +46,8 @@ __all__ = ['FoxgloveBridgeNode', 'main']
 class FoxgloveBridgeNode(GraphNode):
     """Raw subscriptions to the selected topics, forwarded to a Foxglove WebSocket server."""
 
+    count_consumed = False  # a viewer: not part of the accounting
+
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('foxglove_bridge', **kwargs)
         p = self._declare_parameters()

@@ -14,10 +14,13 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Sequence
@@ -25,8 +28,11 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
+from srm_stand import topics
 from srm_stand.errors import NetworkError, ReplayError, SecurityError
+from srm_stand.graph_check import account, check_remaps, format_table, parse_remaps_args
 from srm_stand.network import add_launcher_options, graph_environment
+from srm_stand.node_boot import IMPORT_FAILED
 
 __all__ = ['NODES', 'Graph', 'NodeSpec', 'demo_main', 'main']
 
@@ -43,6 +49,15 @@ NODES: dict[str, str] = {
 STOP_ORDER = ('acquire', 'replay', 'foxglove', 'analysis', 'flight', 'recorder')
 SIGINT_TIMEOUT = 10.0
 SIGTERM_TIMEOUT = 5.0
+#: signals that stop the graph (SIGHUP: the terminal or SSH session closed)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+#: launcher name -> ROS node name (readiness reports, statistics)
+ROS_NAMES = {'recorder': 'recorder', 'analysis': 'analysis_node', 'flight': 'flight',
+             'foxglove': 'foxglove_bridge', 'replay': 'replay_node'}
+#: nodes whose work the launcher waits for after the replay (their statistics say done)
+WORKERS = ('analysis', 'flight')
+#: at most this long after the replay for them to be done, s
+DONE_TIMEOUT = 10.0
 DEFAULT_BAG = 'sprm01_233K_violent'
 
 
@@ -84,12 +99,19 @@ class Graph:
         with self._print_lock:
             print(f'[{name:<{self.width}}] {text}', file=self._out, flush=True)
 
-    def start(self) -> None:
-        """Start every node (in the order given)."""
+    def start(self, stop: threading.Event | None = None) -> None:
+        """Start every node (in the order given); stops early when ``stop`` is set.
+
+        Each node runs under :mod:`srm_stand.node_boot`, which makes it die with the
+        launcher (``PR_SET_PDEATHSIG``) and exit quietly on a signal while it imports.
+        """
         for spec in self.specs:
-            cmd = [sys.executable, '-u', '-m', spec.module, '--ros-args', *spec.ros_args, *self.forwarded,
-                   *spec.final_args]
-            env = dict(os.environ, **self.env, **spec.env, PYTHONUNBUFFERED='1', RCUTILS_COLORIZED_OUTPUT='0')
+            if stop is not None and stop.is_set():
+                return
+            cmd = [sys.executable, '-u', '-m', 'srm_stand.node_boot', spec.module, '--ros-args',
+                   *spec.ros_args, *self.forwarded, *spec.final_args]
+            env = dict(os.environ, **self.env, **spec.env, PYTHONUNBUFFERED='1', RCUTILS_COLORIZED_OUTPUT='0',
+                       SRM_LAUNCHER_PID=str(os.getpid()))
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
                                     start_new_session=True)  # Ctrl-C reaches the launcher only
             self.procs[spec.name] = proc
@@ -108,24 +130,34 @@ class Graph:
         return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
 
     def stop(self, names: Sequence[str] | None = None) -> dict[str, int]:
-        """Stop nodes in :data:`STOP_ORDER`: SIGINT, then SIGTERM, then SIGKILL; returns exit codes."""
+        """Stop the nodes, the recorder last: SIGINT, then SIGTERM, then SIGKILL; returns exit codes.
+
+        Every node but the recorder is signalled at once (in :data:`STOP_ORDER`) and waited
+        for; the recorder is stopped only when they have all exited, so it records
+        everything they published up to their last message.
+        """
         codes: dict[str, int] = {}
         order = [n for n in STOP_ORDER if n in self.procs] + [n for n in self.procs if n not in STOP_ORDER]
-        for name in order:
-            if names is not None and name not in names:
-                continue
-            proc = self.procs[name]
-            if proc.poll() is None:
-                self.expected_exit.add(name)
-                for sig, timeout in ((signal.SIGINT, SIGINT_TIMEOUT), (signal.SIGTERM, SIGTERM_TIMEOUT),
-                                     (signal.SIGKILL, None)):
-                    proc.send_signal(sig)
+        order = [n for n in order if names is None or n in names]
+        for stage in ([n for n in order if n != 'recorder'], [n for n in order if n == 'recorder']):
+            running = [n for n in stage if self.procs[n].poll() is None]
+            self.expected_exit.update(running)
+            for sig, timeout in ((signal.SIGINT, SIGINT_TIMEOUT), (signal.SIGTERM, SIGTERM_TIMEOUT),
+                                 (signal.SIGKILL, None)):
+                if not running:
+                    break
+                for name in running:
+                    self.procs[name].send_signal(sig)
+                t_end = None if timeout is None else time.monotonic() + timeout
+                for name in running:
                     try:
-                        proc.wait(timeout=timeout)
-                        break
+                        left = None if t_end is None else max(0.0, t_end - time.monotonic())
+                        self.procs[name].wait(timeout=left)
                     except subprocess.TimeoutExpired:
                         self.say(f'{name} did not stop after {signal.Signals(sig).name} in {timeout:g} s')
-            codes[name] = proc.wait()
+                running = [n for n in running if self.procs[n].poll() is None]
+            for name in stage:
+                codes[name] = self.procs[name].wait()
         return codes
 
     def join_output(self) -> None:
@@ -172,25 +204,54 @@ def _resolve_bag(bag: str) -> Path:
     raise ReplayError(f"--bag: {bag} not found (neither a path nor a bag in {_root() / 'bags'})")
 
 
-def _build(args: argparse.Namespace, record: Path | None, notes: list[str]) -> list[NodeSpec]:
+def bag_topics(bag: str | Path) -> dict[str, str]:
+    """Topic -> type of the topics of a bag that hold messages ({} if it cannot be read)."""
+    from srm_stand.bag_io import normalize_type, open_reader
+
+    try:
+        reader = open_reader(bag)
+    except Exception:  # the replay node reports an unreadable bag in one line
+        return {}
+    try:
+        return {c.topic: normalize_type(c.msgtype) for c in reader.connections if c.msgcount}
+    finally:
+        reader.close()
+
+
+def _build(args: argparse.Namespace, record: Path | None, notes: list[str],
+           stats_dir: Path | None = None) -> list[NodeSpec]:
     params = ['--params-file', str(Path(args.params_file).resolve())] if args.params_file else []
     specs: list[NodeSpec] = []
     subscribers = 0
+    in_bag = bag_topics(args.bag) if args.bag is not None and not getattr(args, 'source', None) else {}
+    no_analysis, no_flight = args.no_analysis, args.no_flight
+    for name, topic, off in (('analysis', topics.STAND_PRESSURE_BLOCK.name, no_analysis),
+                             ('flight', topics.STAND_THRUST_BLOCK.name, no_flight)):
+        if in_bag and not off and topic not in in_bag:
+            notes.append(f'{name}: {Path(args.bag).name} has no {topic}: nothing for the {name} node, '
+                         'not started')
+            no_analysis = no_analysis or name == 'analysis'
+            no_flight = no_flight or name == 'flight'
     wanted = {name: NODES[name] for name, on in (('recorder', record is not None),
-                                                 ('analysis', not args.no_analysis),
-                                                 ('flight', not args.no_flight),
+                                                 ('analysis', not no_analysis),
+                                                 ('flight', not no_flight),
                                                  ('foxglove', bool(getattr(args, 'foxglove', False))))
               if on}
     ok = _check_modules(wanted, notes)
+
+    def stats(name: str) -> list[str]:
+        return ['-p', f'graph_stats_file:={stats_dir / name}.json'] if stats_dir is not None else []
+
     if 'recorder' in ok:
         specs.append(NodeSpec('recorder', NODES['recorder'],
-                              [*params, '-p', f'output:={record}', '-p', 'all_topics:=true']))
+                              [*params, '-p', f'output:={record}', '-p', 'all_topics:=true',
+                               '-p', 'graph_topics:=true', *stats('recorder')]))
         subscribers += 1
     if 'analysis' in ok:
-        specs.append(NodeSpec('analysis', NODES['analysis'], list(params)))
+        specs.append(NodeSpec('analysis', NODES['analysis'], [*params, *stats('analysis')]))
         subscribers += 1
     if 'flight' in ok:
-        specs.append(NodeSpec('flight', NODES['flight'], list(params)))
+        specs.append(NodeSpec('flight', NODES['flight'], [*params, *stats('flight')]))
     if 'foxglove' in ok:
         specs.append(NodeSpec('foxglove', NODES['foxglove'],
                               [*params, '-p', f'port:={int(args.foxglove_port)}']))
@@ -206,10 +267,23 @@ def _build(args: argparse.Namespace, record: Path | None, notes: list[str]) -> l
             replay += ['-p', f'bag:={args.bag}']
         if args.rate is not None:
             replay += ['-p', f'rate:={float(args.rate)}']
-        if subscribers:
-            # Start playing once the recorder (and analysis) subscribed to the pressure blocks.
-            replay += ['-p', f'wait_for_subscribers:={subscribers}',
-                       '-p', 'wait_topics:=[/stand/pressure/block]']
+        # Start-up barrier: play once every node is up and every subscription matched.
+        waits = [ROS_NAMES[sp.name] for sp in specs if sp.name in ('recorder', *WORKERS)]
+        if waits:
+            replay += ['-p', f'graph_wait_nodes:=[{",".join(waits)}]']
+        if any(sp.name == 'recorder' for sp in specs):
+            replay += ['-p', 'graph_recorder:=recorder']
+        extra = [f'{t}={n}' for t, n in (getattr(args, 'wait_for', None) or [])]
+        if extra:
+            replay += ['-p', f'graph_wait_extra:=[{",".join(extra)}]']
+        # A recorded run holds /analysis/* and /flight/*: our own nodes publish them afresh.
+        groups = (('analysis', topics.ANALYSIS_TOPICS), ('flight', topics.FLIGHT_TOPICS))
+        ours = [t.name for name, group in groups if any(sp.name == name for sp in specs)
+                for t in group if t.name in in_bag]
+        if ours:
+            notes.append(f'replay: {", ".join(ours)} of the bag not played (the graph publishes them)')
+            replay += ['-p', f'exclude_topics:=[{",".join(ours)}]']
+        replay += stats('replay')
         # The replay publishes /clock: it must not follow it (a forwarded use_sim_time:=true).
         specs.append(NodeSpec('replay', NODES['replay'], replay, ['-p', 'use_sim_time:=false']))
     return specs
@@ -254,6 +328,12 @@ def _parser(prog: str) -> argparse.ArgumentParser:
                      '(default runs/<UTC stamp>_<bag>/)')
     rec.add_argument('--no-record', action='store_true', help='do not start the recorder')
     p.add_argument('--no-replay', action='store_true', help='do not start the replay node (live stand)')
+    p.add_argument('--stop-when-done', action='store_true',
+                   help='stop the graph (and print the accounting) once the replay has finished and the '
+                   'analysis and flight nodes are done (default: keep running until Ctrl-C)')
+    p.add_argument('--wait-for', metavar='TOPIC[=N]', action='append', type=_wait_for,
+                   help='do not start playing before N (default 1) more subscribers, outside the graph, '
+                   'are matched on TOPIC (repeatable)')
     p.add_argument('--source', metavar='URL', help='live DAQ source instead of a bag: tcp://HOST:PORT, '
                    'udp://HOST:PORT or a growing CSV/TSV/TDMS file (srm acquire, docs/acquisition.md)')
     return p
@@ -264,8 +344,9 @@ def _demo_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='srm demo', description=demo_main.__doc__)
     _graph_options(p)
     p.set_defaults(bag=DEFAULT_BAG, rate=1.0, no_replay=False)
-    p.add_argument('--grace', type=float, default=2.0,
-                   help='seconds the other nodes get to flush after the replay ends (default 2)')
+    p.add_argument('--grace', type=float, default=DONE_TIMEOUT,
+                   help='after the replay, wait at most this long for the analysis and flight nodes to be '
+                   f'done, s (default {DONE_TIMEOUT:g}; the graph stops as soon as they are)')
     p.add_argument('--no-report', action='store_true', help='do not write the HTML run report at the end')
     for action in p._actions:  # the demo's own defaults in its help
         if action.dest == 'bag':
@@ -273,6 +354,18 @@ def _demo_parser() -> argparse.ArgumentParser:
         elif action.dest == 'rate':
             action.help = 'replay rate factor (default 1.0 = live pace; 0 = as fast as possible)'
     return p
+
+
+def _wait_for(text: str) -> tuple[str, int]:
+    """``--wait-for TOPIC[=N]`` -> (topic, N)."""
+    topic, _, n = text.partition('=')
+    try:
+        count = int(n) if n else 1
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r}: expected TOPIC or TOPIC=N') from None
+    if not topic or count < 1:
+        raise argparse.ArgumentTypeError(f'{text!r}: expected TOPIC or TOPIC=N with N >= 1')
+    return topic, count
 
 
 def _foxglove_options(p: argparse.ArgumentParser) -> None:
@@ -296,21 +389,63 @@ def _split(argv: Sequence[str]) -> tuple[list[str], list[str]]:
     return argv, []
 
 
-def _run_graph(graph: Graph, *, stop_after_replay: float | None) -> int:
-    """Supervise until Ctrl-C, a node dying, or (demo) the replay finishing; returns the exit code."""
-    interrupted = threading.Event()
+class _StopSignals:
+    """SIGINT, SIGTERM and SIGHUP set one flag, from the first line of ``srm run``/``srm demo`` on.
 
-    def on_sigint(_sig: int, _frame: object) -> None:
-        interrupted.set()
+    Installed explicitly (also over an inherited SIG_IGN, e.g. a launcher started in the
+    background by a script), so a signal during start-up is never lost, and never a traceback.
+    """
 
-    previous = signal.signal(signal.SIGINT, on_sigint)
-    prev_term = signal.signal(signal.SIGTERM, on_sigint)
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.signum = 0
+        self._previous = {s: signal.signal(s, self._on_signal) for s in STOP_SIGNALS}
+
+    def _on_signal(self, signum: int, _frame: object) -> None:
+        self.signum = self.signum or signum
+        self.event.set()
+
+    def is_set(self) -> bool:
+        return self.event.is_set()
+
+    @property
+    def name(self) -> str:
+        return 'Ctrl-C' if self.signum == signal.SIGINT else signal.Signals(self.signum).name
+
+    def restore(self) -> None:
+        for s, h in self._previous.items():
+            signal.signal(s, h)
+
+
+def _workers_done(graph: Graph, stats_dir: Path | None) -> bool:
+    """True when every analysis/flight node of the graph has said it is done (its statistics)."""
+    if stats_dir is None:
+        return False
+    for name in WORKERS:
+        if name not in graph.procs or graph.procs[name].poll() is not None:
+            continue
+        try:
+            if not json.loads((stats_dir / f'{name}.json').read_text()).get('done'):
+                return False
+        except (OSError, ValueError):
+            return False
+    return True
+
+
+def _run_graph(graph: Graph, stop: _StopSignals, *, stop_after_replay: float | None,
+               stats_dir: Path | None = None) -> int:
+    """Supervise until a stop signal, a node dying, or the replay finishing; returns the exit code.
+
+    With ``stop_after_replay`` (srm demo, srm run --stop-when-done) the graph is stopped
+    once the replay has finished and the analysis and flight nodes are done, or at most
+    ``stop_after_replay`` s later.
+    """
     rc = 0
     try:
-        graph.start()
+        graph.start(stop.event)
         replay_done = None
-        while not interrupted.is_set():
-            time.sleep(0.1)
+        while not stop.is_set():
+            time.sleep(0.02)
             exited = graph.poll()
             if 'replay' in exited and replay_done is None and exited['replay'] == 0:
                 replay_done = time.monotonic()
@@ -320,22 +455,24 @@ def _run_graph(graph: Graph, *, stop_after_replay: float | None) -> int:
             dead = {n: c for n, c in exited.items() if n not in graph.expected_exit}
             if dead:
                 for n, c in dead.items():
-                    graph.say(f'{n} exited unexpectedly with code {c}; stopping the graph')
+                    why = ' (its module does not import)' if c == IMPORT_FAILED else ''
+                    graph.say(f'{n} exited unexpectedly with code {c}{why}; stopping the graph')
                 rc = 1
                 break
-            if (replay_done is not None and stop_after_replay is not None
-                    and time.monotonic() - replay_done >= stop_after_replay):
-                break
+            if replay_done is not None and stop_after_replay is not None:
+                if _workers_done(graph, stats_dir):
+                    break
+                if time.monotonic() - replay_done >= stop_after_replay:
+                    graph.say(f'the nodes are not done {stop_after_replay:g} s after the replay; '
+                              'stopping them')
+                    break
             if replay_done is not None and len(exited) == len(graph.procs):
                 break
-        if interrupted.is_set():
-            graph.say('Ctrl-C: stopping the nodes (recorder last)')
+        if stop.is_set():
+            graph.say(f'{stop.name}: stopping the nodes (recorder last)')
     finally:
-        signal.signal(signal.SIGINT, on_sigint)  # a second Ctrl-C must not kill the launcher mid-stop
-        codes = graph.stop()
+        codes = graph.stop()  # a second signal only sets the flag again: the stop completes
         graph.join_output()
-        signal.signal(signal.SIGINT, previous)
-        signal.signal(signal.SIGTERM, prev_term)
     bad = {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT, 130) and n in graph.expected_exit
            and c != -signal.SIGTERM}
     for n, c in bad.items():
@@ -343,8 +480,81 @@ def _run_graph(graph: Graph, *, stop_after_replay: float | None) -> int:
     return rc or (1 if bad else 0)
 
 
+#: consumed counts compared with the published ones (the status and firing readers keep the last only)
+_NOT_ACCOUNTED_CONSUMED = (topics.STAND_FIRING.name, topics.REPLAY_STATUS.name)
+
+
+def _accounting(graph: Graph, stats_dir: Path, record: Path | None, prog: str,
+                info: dict[str, object]) -> int:
+    """Print the per-topic table (published, recorded, consumed); 1 if anything was lost.
+
+    The counts go to ``run_stats.json`` in the run directory when there is one.
+    """
+    from srm_stand.bag_io import open_reader
+
+    nodes: dict[str, dict] = {}
+    problems: list[str] = []
+    for name in graph.procs:
+        if name == 'foxglove':
+            continue
+        path = stats_dir / f'{name}.json'
+        try:
+            nodes[name] = json.loads(path.read_text())
+        except (OSError, ValueError):
+            problems.append(f'{name}: no statistics (the node did not start or did not stop cleanly)')
+    recorded: dict[str, int] | None = None
+    if record is not None:
+        try:
+            reader = open_reader(record)
+            try:
+                recorded = {c.topic: c.msgcount for c in reader.connections}
+            finally:
+                reader.close()
+        except Exception as exc:
+            problems.append(f'{record}: recording not readable ({exc})'.splitlines()[0])
+            recorded = {}
+    published = {n: d.get('published', {}) for n, d in nodes.items()}
+    consumed = {n: {t: c for t, c in d.get('consumed', {}).items() if t not in _NOT_ACCOUNTED_CONSUMED}
+                for n, d in nodes.items() if n in WORKERS}
+    rows = account(published, recorded, consumed)
+    for row in rows:
+        problems.extend(row.problems)
+    for n, d in nodes.items():
+        problems.extend(f'{n}: {p}' for p in d.get('problems', []))
+    for line in format_table(rows):
+        graph.say(line)
+    results = {n: d.get('results', {}) for n, d in nodes.items() if d.get('results')}
+    data = {**info, 'ok': not problems, 'problems': problems, 'results': results, 'nodes': nodes,
+            'topics': [{'topic': r.topic, 'published': r.published, 'recorded': r.recorded,
+                        'consumed': r.consumed, 'lost': r.problems} for r in rows]}
+    if record is not None and record.is_dir():
+        (record / 'run_stats.json').write_text(json.dumps(data, indent=1, default=str))
+    for p in problems:
+        print(f'{prog}: error: {p}', file=sys.stderr, flush=True)
+    return 1 if problems else 0
+
+
+def _check_graph_remaps(forwarded: Sequence[str], bag: str | None) -> tuple[list[str], list[str]]:
+    """Errors and warnings of the forwarded ``-r`` topic remaps (before anything starts)."""
+    remaps = parse_remaps_args(forwarded)
+    if not remaps:
+        return [], []
+    known = {t.name: t.type for t in topics.TOPICS.values()}
+    if bag is not None:
+        known.update(bag_topics(bag))
+    return check_remaps(remaps, known)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``srm run``: start replay, analysis, flight and recorder nodes; Ctrl-C stops them."""
+    stop = _StopSignals()  # first: a signal during start-up is honoured
+    try:
+        return _run_main(argv, stop)
+    finally:
+        stop.restore()
+
+
+def _run_main(argv: Sequence[str] | None, stop: _StopSignals) -> int:
     own, forwarded = _split(sys.argv[1:] if argv is None else argv)
     parser = _parser('srm run')
     args = parser.parse_args(own)
@@ -357,17 +567,24 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ReplayError(f'--params-file: {args.params_file} not found')
     except ReplayError as exc:
         parser.exit(2, f'srm run: error: {exc}\n')
+    remap_errors, remap_warnings = _check_graph_remaps(forwarded, args.bag)
+    if remap_errors:
+        parser.exit(2, f'srm run: error: {remap_errors[0]}\n')
     record = None
     if not args.no_record:
         name = Path(args.bag).name if args.bag else 'live'
         record = Path(args.record) if args.record else _root() / 'runs' / f'{_stamp()}_{name}'
         record = record.resolve()
         record.parent.mkdir(parents=True, exist_ok=True)
-    notes: list[str] = []
+    notes: list[str] = [f'warning: {w}' for w in remap_warnings]
+    stats_dir = Path(tempfile.mkdtemp(prefix='srm-graph-'))
     try:
-        specs = _build(args, record, notes)
-    except KeyboardInterrupt:  # Ctrl-C while checking the node modules: nothing started yet
+        specs = _build(args, record, notes, stats_dir)
+    except KeyboardInterrupt:
+        stop.event.set()
+    if stop.is_set():  # a signal while checking the node modules: nothing started yet
         print('srm run: interrupted before any node started', file=sys.stderr)
+        shutil.rmtree(stats_dir, ignore_errors=True)
         return 130
     net_env = _network(args, specs, 'srm run')
     if net_env is None:
@@ -379,7 +596,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         graph.say('no node to start')
         return 2
     graph.say('nodes: ' + ', '.join(s.name for s in specs) + (f'; recording to {record}' if record else ''))
-    return _run_graph(graph, stop_after_replay=None)
+    try:
+        rc = _run_graph(graph, stop, stop_after_replay=DONE_TIMEOUT if args.stop_when_done else None,
+                        stats_dir=stats_dir)
+        info = {'command': 'srm run', 'bag': args.bag, 'rate': args.rate, 'record': str(record or '')}
+        return rc or _accounting(graph, stats_dir, record, 'srm run', info)
+    finally:
+        shutil.rmtree(stats_dir, ignore_errors=True)
 
 
 def _summary(run_dir: Path) -> str:
@@ -395,6 +618,14 @@ def _summary(run_dir: Path) -> str:
 
 def demo_main(argv: Sequence[str] | None = None) -> int:
     """``srm demo``: replay a shipped firing through the whole graph into runs/<UTC stamp>_<bag>/."""
+    stop = _StopSignals()  # first: a signal during start-up is honoured
+    try:
+        return _demo_main(argv, stop)
+    finally:
+        stop.restore()
+
+
+def _demo_main(argv: Sequence[str] | None, stop: _StopSignals) -> int:
     parser = _demo_parser()
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     try:
@@ -409,10 +640,14 @@ def demo_main(argv: Sequence[str] | None = None) -> int:
             else 'as fast as possible' if args.rate == 0 else f'{args.rate:g}x')
     args.bag = str(bag)
     notes: list[str] = []
+    stats_dir = Path(tempfile.mkdtemp(prefix='srm-graph-'))
     try:
-        specs = _build(args, run_dir, notes)
-    except KeyboardInterrupt:  # Ctrl-C while checking the node modules: nothing started yet
+        specs = _build(args, run_dir, notes, stats_dir)
+    except KeyboardInterrupt:
+        stop.event.set()
+    if stop.is_set():  # a signal while checking the node modules: nothing started yet
         print('srm demo: interrupted before any node started', file=sys.stderr)
+        shutil.rmtree(stats_dir, ignore_errors=True)
         return 130
     net_env = _network(args, specs, 'srm demo')
     if net_env is None:
@@ -425,10 +660,15 @@ def demo_main(argv: Sequence[str] | None = None) -> int:
         return 2
     graph.say(f'demo: replaying {bag.name} at rate {args.rate:g} ({pace}) through '
               + ', '.join(s.name for s in specs) + f'; recording to {run_dir}')
-    rc = _run_graph(graph, stop_after_replay=args.grace)
-    if not (run_dir / 'metadata.yaml').exists():
-        print(f'srm demo: no recording in {run_dir}', file=sys.stderr)
-        return rc or 1
+    try:
+        rc = _run_graph(graph, stop, stop_after_replay=args.grace, stats_dir=stats_dir)
+        if not (run_dir / 'metadata.yaml').exists():
+            print(f'srm demo: no recording in {run_dir}', file=sys.stderr)
+            return rc or 1
+        info = {'command': 'srm demo', 'bag': args.bag, 'rate': args.rate, 'record': str(run_dir)}
+        rc = _accounting(graph, stats_dir, run_dir, 'srm demo', info) or rc
+    finally:
+        shutil.rmtree(stats_dir, ignore_errors=True)
     print(run_dir)
     print(f'recorded: {_summary(run_dir)}')
     if not args.no_report:

@@ -41,10 +41,11 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from srm_stand import topics
 from srm_stand.bag_io import message_class
 from srm_stand.base_node import GraphNode, run_node
 from srm_stand.errors import RecorderError
-from srm_stand.recorder import DEFAULT_CHUNK_SIZE, BagRecorder, qos_profile, recover_bag
+from srm_stand.recorder import DEFAULT_CHUNK_SIZE, BagRecorder, message_definition, qos_profile, recover_bag
 
 __all__ = ['RecorderNode', 'main']
 
@@ -87,10 +88,13 @@ def _graph_type_hash(publishers: Sequence[Any]) -> str | None:
 class RecorderNode(GraphNode):
     """Subscribe raw to the selected topics and write them into an MCAP bag."""
 
+    count_consumed = False  # what it took is what the bag holds
+
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('recorder', **kwargs)
         p = self._declare_parameters()
         self._subscriptions_by_topic: dict[str, Any] = {}
+        self._drains: list[Any] = []
         self._skipped: set[str] = set()
         output = p['output'] or datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
         try:
@@ -101,6 +105,8 @@ class RecorderNode(GraphNode):
         except RecorderError as exc:
             raise RecorderError(f'parameter output: {exc}') from None
         self._use_sim_time = bool(self.get_parameter('use_sim_time').value)
+        if p['graph_topics']:
+            self._subscribe_graph_topics()
         self._discover()
         # Steady-clock timers: with use_sim_time a paused or absent /clock must not stop
         # discovery or the time-based chunk flush.
@@ -147,6 +153,10 @@ class RecorderNode(GraphNode):
                                           'period of the graph scan for new topics, s',
                                           floating_point_range=[FloatingPointRange(
                                               from_value=0.01, to_value=60.0, step=0.0)])
+        p['graph_topics'] = bool(declare('graph_topics', False,
+                                         'subscribe up front to every topic of the srm-stand graph '
+                                         '(srm_stand.topics, docs/topics.md) with its known type and QoS, '
+                                         'before any publisher exists (srm run / srm demo)'))
         p['keep_all'] = bool(declare('keep_all', True,
                                      'reliable topics: keep-all history (flow control, no overwrite)'))
         p['qos_depth'] = declare('qos_depth', 1000, 'keep-last history depth (best-effort topics, '
@@ -177,6 +187,21 @@ class RecorderNode(GraphNode):
             return False
         return self._include_hidden or not any(part.startswith('_') for part in topic.split('/'))
 
+    def _subscribe_graph_topics(self) -> None:
+        """Subscribe to every graph topic now, with the type and QoS of :mod:`srm_stand.topics`."""
+        done = []
+        for t in topics.TOPICS.values():
+            name = self.resolve_topic_name(t.name)
+            if name in self._subscriptions_by_topic or not self._wanted(name):
+                continue
+            try:
+                self._subscribe(t.name, t.type, (), reliable=t.reliable, latched=t.transient_local, log=False)
+                done.append(name)
+            except Exception as exc:
+                self._skipped.add(name)
+                self.get_logger().error(f'{name}: not recorded ({type(exc).__name__}: {exc})'.splitlines()[0])
+        self.get_logger().info(f'subscribed up front to {len(done)} graph topics ({", ".join(done)})')
+
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
             if topic in self._subscriptions_by_topic or topic in self._skipped or not self._wanted(topic):
@@ -192,27 +217,44 @@ class RecorderNode(GraphNode):
                 self._skipped.add(topic)
                 self.get_logger().error(f'{topic}: not recorded ({type(exc).__name__}: {exc})')
 
-    def _subscribe(self, topic: str, msgtype: str, publishers: Sequence[Any]) -> None:
+    def _subscribe(self, topic: str, msgtype: str, publishers: Sequence[Any], *,
+                   reliable: bool | None = None, latched: bool | None = None, log: bool = True) -> None:
+        """Subscribe raw to ``topic``; QoS from its ``publishers`` (or given, for an up-front subscription).
+
+        The topic is added to the bag when its first message arrives, with the QoS its
+        publishers offer at that moment (so an up-front subscription leaves no empty topic).
+        """
         profiles = [p.qos_profile for p in publishers]
-        reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
-        latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+        if reliable is None:
+            reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+        if latched is None:
+            latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
         qos = QoSProfile(
             history=HistoryPolicy.KEEP_ALL if reliable and self._keep_all else HistoryPolicy.KEEP_LAST,
             depth=self._qos_depth,
             reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
         msg_class = message_class(msgtype)
-        tid = self.bag.add_topic(topic, msgtype, offered_qos_profiles=[_offered(q) for q in profiles],
-                                 type_hash_=_graph_type_hash(publishers))
-        write = self.bag.write
+        message_definition(msgtype)  # parsed now (cached), not when the first message arrives
+        bag = self.bag
+        write = bag.write
         clock = self.get_clock()
         use_sim_time = self._use_sim_time
         holder: list[Any] = []
+        tids: list[int] = []
+
+        def add_topic() -> int:
+            name = holder[0].topic_name
+            offered = self.get_publishers_info_by_topic(name) or publishers
+            tids.append(bag.add_topic(name, msgtype,
+                                      offered_qos_profiles=[_offered(q.qos_profile) for q in offered],
+                                      type_hash_=_graph_type_hash(offered)))
+            return tids[0]
 
         def record(data: bytes, info: dict[str, Any]) -> None:
             stamp = clock.now().nanoseconds if use_sim_time else \
                 (info.get('received_timestamp') or time.time_ns())
-            write(tid, stamp, data, info.get('source_timestamp') or None)
+            write(tids[0] if tids else add_topic(), stamp, data, info.get('source_timestamp') or None)
 
         def callback(data: bytes, info: dict[str, Any]) -> None:
             record(data, info)
@@ -226,15 +268,36 @@ class RecorderNode(GraphNode):
                     return
                 record(*taken)
 
+        def drain() -> int:
+            """Take and record everything still queued (at shutdown)."""
+            n = 0
+            while True:
+                with sub.handle:
+                    taken = sub.handle.take_message(msg_class, True)
+                if taken is None:
+                    return n
+                record(*taken)
+                n += 1
+
         sub = self.create_subscription(msg_class, topic, callback, qos, raw=True)
         holder.append(sub)
-        self._subscriptions_by_topic[topic] = sub
-        self.get_logger().info(
-            f'subscribed {topic} [{msgtype}] {"reliable" if reliable else "best_effort"}'
-            f'{" transient_local" if latched else ""}'
-            f'{" keep_all" if qos.history == HistoryPolicy.KEEP_ALL else f" keep_last {qos.depth}"}')
+        self._drains.append(drain)
+        self._subscriptions_by_topic[sub.topic_name] = sub
+        if log:
+            self.get_logger().info(
+                f'subscribed {topic} [{msgtype}] {"reliable" if reliable else "best_effort"}'
+                f'{" transient_local" if latched else ""}'
+                f'{" keep_all" if qos.history == HistoryPolicy.KEEP_ALL else f" keep_last {qos.depth}"}')
 
     # -- shutdown -----------------------------------------------------------------------
+    def on_shutdown(self, executor: Any) -> None:
+        """Record what is still queued on every subscription (the bag is closed next)."""
+        for drain in self._drains:
+            try:
+                drain()
+            except Exception as exc:  # a subscription already gone: nothing left to take
+                self.get_logger().warning(f'draining a subscription at shutdown failed ({exc})')
+
     def close(self) -> None:
         """Close the bag (idempotent) and log what was recorded."""
         bag = getattr(self, 'bag', None)

@@ -37,6 +37,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure
+from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
 from srm_interfaces.msg import ReplayStatus
@@ -45,6 +46,7 @@ from srm_stand import topics
 from srm_stand.bag_io import message_class
 from srm_stand.base_node import GraphNode, qos_profile, run_node
 from srm_stand.errors import ReplayError, SrmStandError
+from srm_stand.graph_check import barrier_missing, parse_report
 from srm_stand.replay import (
     BLOCK_TOPICS,
     LATCHED_TOPICS,
@@ -107,6 +109,14 @@ PARAMETERS: dict[str, tuple[Any, str, tuple[float, float] | None]] = {
     'spin_margin': (0.001, 'Sleep until this long before a deadline, then spin-wait, s.', (0.0, 0.1)),
     'exit_on_finish': (True, 'Exit (code 0) when playback ends; with loop it never ends.', None),
     'stats_file': ('', 'Write counters and publish-lateness statistics as JSON here at exit.', None),
+    'graph_wait_nodes': ([], 'Start-up barrier: nodes (names) whose readiness reports must say that all '
+                         'their endpoints are matched before playing (srm run / srm demo).', None),
+    'graph_recorder': ('', 'Start-up barrier: name of the recorder node, which must subscribe to every '
+                       "published topic ('' = none).", None),
+    'graph_wait_extra': ([], "Start-up barrier: 'topic=N' each, N subscribers outside the graph to wait "
+                         'for as well.', None),
+    'graph_timeout': (30.0, 'Start-up barrier: fail (one line naming what is missing) after this, s.',
+                      (0.1, 86400.0)),
 }
 
 
@@ -191,8 +201,12 @@ class ReplayNode(GraphNode):
         self._pubs: dict[str, Any] = {}          # bag topic -> publisher
         self._afap_count: dict[str, int] = {}
         self._firing: list[tuple[Any, bytes]] = []
+        own = self._own_topics()
         for name, info in self.bag.topics.items():
             if info.count == 0 or (only and _abs(name) not in only) or _abs(name) in excluded:
+                continue
+            if _abs(name) in own:
+                self.get_logger().info(f'topic {name} of the bag not played: the replay publishes its own')
                 continue
             try:
                 cls = message_class(info.msgtype)
@@ -212,7 +226,7 @@ class ReplayNode(GraphNode):
                     durability=(DurabilityPolicy.TRANSIENT_LOCAL if info.transient_local
                                 else DurabilityPolicy.VOLATILE))
             try:
-                pub = self.create_publisher(cls, out, qos)
+                pub = self._create(cls, out, qos, f'bag topic {name} [{info.msgtype}]')
             except InvalidTopicNameException as exc:  # only a remap target can be invalid
                 reason = str(exc).splitlines()[0].removeprefix('Invalid topic name: ').rstrip(':')
                 raise ReplayError(f"parameter 'remap': {name}:={out} is not a valid topic name "
@@ -225,18 +239,27 @@ class ReplayNode(GraphNode):
             self._pubs[name] = pub
         if not self._pubs and not self._firing:
             raise ReplayError(f"{self.bag.path}: no topic left to play (check 'topics'/'exclude_topics')")
-        sensor_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self._decim: dict[str, tuple[str, Decimator]] = {}   # kind -> (sensor_id, decimator)
         self._pressure_pub = self._thrust_pub = None
         if p['pressure_rate'] > 0 and BLOCK_TOPICS[0] in self._pubs:
-            self._pressure_pub = self.create_publisher(FluidPressure, PRESSURE_TOPIC, sensor_qos)
+            self._pressure_pub = self._create(FluidPressure, PRESSURE_TOPIC,
+                                              qos_profile(topics.STAND_PRESSURE),
+                                              f'{PRESSURE_TOPIC} [{topics.STAND_PRESSURE.type}]')
         if p['thrust_rate'] > 0 and BLOCK_TOPICS[1] in self._pubs:
-            self._thrust_pub = self.create_publisher(WrenchStamped, THRUST_TOPIC, sensor_qos)
+            self._thrust_pub = self._create(WrenchStamped, THRUST_TOPIC, qos_profile(topics.STAND_THRUST),
+                                            f'{THRUST_TOPIC} [{topics.STAND_THRUST.type}]')
         self._clock_pub = None
         if p['clock_rate'] > 0:
-            self._clock_pub = self.create_publisher(Clock, topics.CLOCK.name, qos_profile(topics.CLOCK))
-        self._status_pub = self.create_publisher(ReplayStatus, STATUS_TOPIC,
-                                                 qos_profile(topics.REPLAY_STATUS))
+            self._clock_pub = self._create(Clock, topics.CLOCK.name, qos_profile(topics.CLOCK),
+                                           f'{topics.CLOCK.name} [{topics.CLOCK.type}]')
+        self._status_pub = self._create(ReplayStatus, STATUS_TOPIC, qos_profile(topics.REPLAY_STATUS),
+                                        f'{STATUS_TOPIC} [{topics.REPLAY_STATUS.type}]')
+        self._check_collisions()
+        self._reports: dict[str, dict[str, Any]] = {}
+        self._graph_started = not self._list_param('graph_wait_nodes')
+        self.create_subscription(String, topics.READY.name, self._on_ready,
+                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
         waited = [t for t in self._list_param('wait_topics')]
         if waited:
             missing = [t for t in waited if t not in self._pubs and _abs(t) not in map(_abs, self._pubs)]
@@ -246,6 +269,87 @@ class ReplayNode(GraphNode):
         else:
             blocks = [pub for t, pub in self._pubs.items() if t in BLOCK_TOPICS]
             self._wait_pubs = blocks or list(self._pubs.values())
+
+    def _own_topics(self) -> set[str]:
+        """Topics the replay publishes itself, so the bag's copies (a recorded run) are not played."""
+        p = self._params
+        own = {STATUS_TOPIC}
+        if p['clock_rate'] > 0:
+            own.add(topics.CLOCK.name)
+        if p['pressure_rate'] > 0 and BLOCK_TOPICS[0] in self.bag.topics:
+            own.add(PRESSURE_TOPIC)
+        if p['thrust_rate'] > 0 and BLOCK_TOPICS[1] in self.bag.topics:
+            own.add(THRUST_TOPIC)
+        return own
+
+    def _create(self, cls: Any, name: str, qos: Any, what: str) -> Any:
+        """Create a publisher; a name taken by another type (a remap onto it) is a ReplayError."""
+        try:
+            return self.create_publisher(cls, name, qos)
+        except InvalidTopicNameException:
+            raise
+        except Exception as exc:
+            if 'incompatible type' not in str(exc):
+                raise
+            taken = self.resolve_topic_name(name)
+            other = next((f'{pub.topic_name}' for pub in self.publishers if pub.topic_name == taken), taken)
+            raise ReplayError(f'{what}: would be published on {other}, which already carries another '
+                              'message type (check the remaps)') from None
+
+    def _check_collisions(self) -> None:
+        """Two topics published onto one name (remaps) would merge silently: a ReplayError."""
+        by_name: dict[str, list[str]] = {}
+        for bag_topic, pub in self._pubs.items():
+            by_name.setdefault(pub.topic_name, []).append(bag_topic)
+        for pub, _ in self._firing:
+            by_name.setdefault(pub.topic_name, []).append(topics.STAND_FIRING.name)
+        for pub, own in ((self._pressure_pub, PRESSURE_TOPIC), (self._thrust_pub, THRUST_TOPIC),
+                         (self._clock_pub, topics.CLOCK.name), (self._status_pub, STATUS_TOPIC)):
+            if pub is not None:
+                by_name.setdefault(pub.topic_name, []).append(own)
+        for name, sources in sorted(by_name.items()):
+            if len(sources) > 1:
+                raise ReplayError(f'{" and ".join(sources)} would all be published on {name} '
+                                  '(check the remaps): they would merge')
+
+    def _on_ready(self, msg: Any) -> None:
+        try:
+            report = parse_report(msg.data)
+        except ValueError:
+            return
+        self._reports[report['node']] = report
+
+    def _barrier_missing(self) -> list[str]:
+        reports = dict(self._reports)
+        reports[self.get_name()] = self.readiness()
+        extra: dict[str, int] = {}
+        for item in self._list_param('graph_wait_extra'):
+            topic, _, n = item.partition('=')
+            try:
+                extra[self.resolve_topic_name(topic)] = int(n or 1)
+            except ValueError:
+                raise ReplayError(f"parameter 'graph_wait_extra': {item!r} is not 'topic=N'") from None
+        return barrier_missing(reports, self._list_param('graph_wait_nodes'),
+                               recorder=self._params['graph_recorder'], extra=extra)
+
+    def _wait_for_graph(self) -> bool:
+        """The start-up barrier (:mod:`srm_stand.graph_check`); True to play, False if stopped."""
+        if self._graph_started:
+            return True
+        timeout = float(self._params['graph_timeout'])
+        t0 = time.monotonic()
+        nodes = ', '.join(self._list_param('graph_wait_nodes'))
+        self.get_logger().info(f'start-up barrier: waiting for {nodes} and every matched endpoint')
+        while not self._stop.is_set():
+            missing = self._barrier_missing()
+            if not missing:
+                self.get_logger().info(f'start-up barrier passed in {time.monotonic() - t0:.2f} s')
+                self._graph_started = True
+                return True
+            if time.monotonic() - t0 > timeout:
+                raise ReplayError(f'start-up barrier: not ready after {timeout:g} s: ' + '; '.join(missing))
+            time.sleep(0.005)
+        return False
 
     def _setup_services_and_timers(self) -> None:
         p = self._params
@@ -308,6 +412,8 @@ class ReplayNode(GraphNode):
 
     # -- periodic topics ---------------------------------------------------------------
     def _publish_status(self) -> None:
+        if not self._graph_started:
+            return  # nothing before the barrier: the recorder must get every status published
         m = self._status_msg
         with self._cond:
             pl = self.player
@@ -316,6 +422,10 @@ class ReplayNode(GraphNode):
             m.messages_published = pl.messages_published
         m.header.stamp = self.get_clock().now().to_msg()
         m.blocks_published, m.samples_published = self.blocks_published, self.samples_published
+        counts = self.published_counts()
+        counts[self._status_pub.topic_name] = self._status_pub.count + 1  # this one included
+        m.topic_names = list(counts)
+        m.topic_counts = [int(n) for n in counts.values()]
         self._status_pub.publish(m)
         self._last_state = m.state
 
@@ -396,7 +506,7 @@ class ReplayNode(GraphNode):
 
     def _run(self) -> None:
         p = self._params
-        if not self._wait_for_subscribers():
+        if not self._wait_for_subscribers() or not self._wait_for_graph():
             return
         for pub, raw in self._firing:
             pub.publish(raw)

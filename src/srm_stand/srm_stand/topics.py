@@ -71,28 +71,28 @@ class Topic:
 # -- stand (replay node, or a live DAQ publishing the same topics) ----------------------------
 STAND_PRESSURE_BLOCK = Topic(PRESSURE_BLOCK_TOPIC, 'srm_interfaces/msg/SampleBlock', publisher='replay')
 STAND_THRUST_BLOCK = Topic(THRUST_BLOCK_TOPIC, 'srm_interfaces/msg/SampleBlock', publisher='replay')
-STAND_PRESSURE = Topic('/stand/pressure', 'sensor_msgs/msg/FluidPressure', publisher='replay')
-STAND_THRUST = Topic('/stand/thrust', 'geometry_msgs/msg/WrenchStamped', publisher='replay')
+STAND_PRESSURE = Topic('/stand/pressure', 'sensor_msgs/msg/FluidPressure', depth=1000, publisher='replay')
+STAND_THRUST = Topic('/stand/thrust', 'geometry_msgs/msg/WrenchStamped', depth=1000, publisher='replay')
 STAND_FIRING = Topic(FIRING_TOPIC, 'srm_interfaces/msg/FiringInfo', transient_local=True, depth=1,
                      publisher='replay')
-CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', depth=10, publisher='replay')
+CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', depth=100, publisher='replay')
 REPLAY_STATUS = Topic('/stand/replay/status', 'srm_interfaces/msg/ReplayStatus', transient_local=True,
                       depth=1, publisher='replay')
 
 # -- analysis node ------------------------------------------------------------------------------
-ANALYSIS_SPECTRUM = Topic('/analysis/spectrum', 'srm_interfaces/msg/Spectrum', depth=10, publisher='analysis')
+ANALYSIS_SPECTRUM = Topic('/analysis/spectrum', 'srm_interfaces/msg/Spectrum', publisher='analysis')
 ANALYSIS_STATUS = Topic('/analysis/status', 'srm_interfaces/msg/InstabilityStatus', publisher='analysis')
 ANALYSIS_EVENTS = Topic('/analysis/events', 'srm_interfaces/msg/InstabilityEvent', transient_local=True,
                         publisher='analysis')
 ANALYSIS_MEAN_PRESSURE = Topic('/analysis/mean_pressure', 'sensor_msgs/msg/FluidPressure',
                                publisher='analysis')
-ANALYSIS_RESPONSE = Topic('/analysis/response', 'srm_interfaces/msg/ResponsePrediction', depth=10,
+ANALYSIS_RESPONSE = Topic('/analysis/response', 'srm_interfaces/msg/ResponsePrediction',
                           publisher='analysis')
-DIAGNOSTICS = Topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', depth=10, publisher='analysis')
+DIAGNOSTICS = Topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', publisher='analysis')
 
 # -- flight node --------------------------------------------------------------------------------
 FLIGHT_STATE = Topic('/flight/state', 'srm_interfaces/msg/FlightState', publisher='flight')
-FLIGHT_PATH = Topic('/flight/path', 'nav_msgs/msg/Path', depth=1, publisher='flight')
+FLIGHT_PATH = Topic('/flight/path', 'nav_msgs/msg/Path', depth=10, publisher='flight')
 FLIGHT_SUMMARY = Topic('/flight/summary', 'srm_interfaces/msg/FlightSummary', transient_local=True, depth=1,
                        publisher='flight')
 
