@@ -451,3 +451,35 @@ def test_commands_on_a_damaged_bag_one_line_no_traceback(bags: dict[str, Path], 
     res = _srm('record', '--recover', str(case))
     assert res.returncode == 0 and 'original kept as' in res.stdout and 'Traceback' not in res.stderr
     assert _srm('verify', str(case)).returncode == 0
+
+
+@pytest.mark.parametrize(('value', 'ok'), [(np.nan, True), (np.inf, False), (-np.inf, False)])
+def test_sample_block_invariants_in_chunks_without_crc(tmp_path: Path, value: float, ok: bool) -> None:
+    """Without CRCs (foreign writers) the per-message checks are what stands between damaged
+    bytes and the analysis: an infinite sample is damage, a NaN (flagged invalid) is not."""
+    from mcap.writer import Writer
+
+    from srm_stand.recorder import message_definition
+
+    ts = bag_io.typestore()
+    bag = tmp_path / 'nocrc'
+    bag.mkdir()
+    with (bag / 'nocrc.mcap').open('wb') as f:
+        w = Writer(f, enable_crcs=False)
+        w.start(profile='ros2')
+        sid = w.register_schema(SB, 'ros2msg', message_definition(SB).encode())
+        cid = w.register_channel(bag_io.PRESSURE_BLOCK_TOPIC, 'cdr', sid)
+        for k in range(30):
+            samples = np.full(200, 7e6)
+            if k == 17:
+                samples[42] = value
+            b = bag_io.Block(stamp_ns=k * 10_000_000, sensor_id='p_head', frame_id='', quantity='pressure',
+                             unit='Pa', sample_rate=20_000.0, first_index=200 * k, samples=samples)
+            raw = bytes(ts.serialize_cdr(bag_io.block_to_msg(b), SB))
+            w.add_message(cid, b.available_ns, raw, b.stamp_ns)
+        w.finish()
+    report = verify_bag(bag / 'nocrc.mcap')
+    assert report.ok is ok
+    assert report.files[0].chunks_without_crc == (1 if ok else 0)
+    if not ok:
+        assert 'SampleBlock: infinite sample' in report.spans[0].reason

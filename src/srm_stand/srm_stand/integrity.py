@@ -88,6 +88,7 @@ _FOOTER = struct.Struct('<QQI')
 _CHUNK_PATTERN = re.compile(rb'\x06....\x00\x00\x00\x00', re.DOTALL)
 _DATA_END_PATTERN = re.compile(rb'\x0f\x04\x00\x00\x00\x00\x00\x00\x00', re.DOTALL)
 _MAX_CHUNK = 1 << 32
+_BATCH_BYTES = 4 << 20   # chunks checked together in one vectorised pass
 _HINT_VERIFY = "'srm verify {bag}' lists every damaged span"
 _HINT_RECOVER = "'srm record --recover {bag}' salvages the intact messages (keeps the original as .orig)"
 
@@ -702,7 +703,8 @@ def verify_mcap_file(path: Path, *, decode: bool = True) -> FileVerification:
     pending: list[tuple[int, int, str, Any]] = []   # damage before its time bounds are known
     good_chunks: list[tuple[int, int, int]] = []     # (offset, start_ns, end_ns) of intact chunks
     seen_chunks: set[tuple[int, int, int, int]] = set()
-    blocks: dict[str, list[tuple[int, int, int]]] = {}   # sensor -> (log, first_index, count)
+    layouts: set[tuple[int, int]] = set()          # (channel, size) decoded once in CRC-checked chunks
+    blocks: dict[str, list[Any]] = {}    # sensor -> (log, first_index, count) tuples or (n, 3) arrays
     with _Mapped(path) as mm:
         size = res.size = len(mm)
         if size == 0:
@@ -713,8 +715,60 @@ def verify_mcap_file(path: Path, *, decode: bool = True) -> FileVerification:
         pos = 8
         data_end = None
 
+        view = memoryview(mm)
+        dcrc = [zlib.crc32(view[:min(8, size)]), min(8, size)]   # running data-section CRC, bytes covered
+        batch: list[tuple[Any, ...]] = []
+        batch_keys: set[tuple[int, int, int, int]] = set()
+        batch_bytes = [0]
+
         def damage(a: int, b: int, reason: str, head: _ChunkHead | None = None) -> None:
             pending.append((a, b, reason, head))
+
+        def crc_to(stop: int) -> None:
+            if dcrc[1] <= stop and not pending:
+                dcrc[0] = zlib.crc32(view[dcrc[1]:stop], dcrc[0])
+                dcrc[1] = stop
+
+        def accept(c_pos: int, head: _ChunkHead, key: tuple[int, int, int, int], checked: bool,
+                   msgs: int) -> None:
+            seen_chunks.add(key)
+            if not checked:
+                res.chunks_without_crc += 1
+            if msgs:
+                good_chunks.append((c_pos, head.start_ns, head.end_ns))
+                res.start_ns = head.start_ns if res.start_ns is None else min(res.start_ns, head.start_ns)
+                res.end_ns = head.end_ns if res.end_ns is None else max(res.end_ns, head.end_ns)
+
+        def flush() -> None:
+            """Check the pending chunks together (one vectorised pass), else one by one."""
+            items = list(batch)
+            batch.clear()
+            batch_keys.clear()
+            batch_bytes[0] = 0
+            if not items:
+                return
+            if len(items) > 1:
+                try:
+                    counts = _fast_batch([(it[4], it[6]) for it in items], schemas, channels, res=res,
+                                         decoder=decoder, blocks=blocks, decode=decode,
+                                         checked=all(it[5] for it in items), layouts=layouts)
+                except (_BadRecordError, struct.error):
+                    counts = None
+                if counts is not None:
+                    for it, n in zip(items, counts, strict=True):
+                        accept(it[0], it[2], it[3], it[5], n)
+                    return
+            for c_pos, c_end, head, key, records, checked, index in items:
+                try:
+                    msgs = _fast_batch([(records, index)], schemas, channels, res=res, decoder=decoder,
+                                       blocks=blocks, decode=decode, checked=checked, layouts=layouts)
+                    msgs = msgs[0] if msgs is not None else _verify_records(
+                        records, schemas, channels, res=res, decoder=decoder, blocks=blocks, decode=decode)
+                except (_BadRecordError, struct.error) as exc:
+                    why = exc.reason if isinstance(exc, _BadRecordError) else 'record unreadable'
+                    damage(c_pos, c_end, why, head)
+                    continue
+                accept(c_pos, head, key, checked, msgs)
 
         while pos < size:
             if pos + 9 > size:
@@ -731,6 +785,7 @@ def verify_mcap_file(path: Path, *, decode: bool = True) -> FileVerification:
                 else:
                     raise _BadRecordError(f'unreadable bytes (opcode 0x{op:02x})')
             except _BadRecordError as exc:
+                flush()
                 nxt = _resync(mm, pos + 1, size)
                 reason = exc.reason
                 if exc.truncated and nxt >= size:
@@ -744,29 +799,29 @@ def verify_mcap_file(path: Path, *, decode: bool = True) -> FileVerification:
                 key = (head.start_ns, head.end_ns, head.crc, head.usize)
                 try:
                     records, checked = _load_chunk(mm, head)
-                    if checked and key in seen_chunks:
+                    if checked and (key in seen_chunks or key in batch_keys):
                         raise _BadRecordError('duplicated chunk (the same chunk appears twice)')
-                    msgs = _verify_records(records, schemas, channels, res=res, decoder=decoder,
-                                           blocks=blocks,
-                                           decode=decode)
                 except (_BadRecordError, struct.error) as exc:
+                    flush()
                     why = exc.reason if isinstance(exc, _BadRecordError) else 'record unreadable'
-                    damage(pos, end, why, head)
                     nxt = _resync(mm, pos + 1, size)      # only a CRC-checked chunk is trusted again
-                    pending[-1] = (pos, max(end, nxt) if nxt < size else max(end, size), pending[-1][2], head)
+                    damage(pos, max(end, nxt) if nxt < size else max(end, size), why, head)
                     pos = nxt
                     continue
-                seen_chunks.add(key)
-                if not checked:
-                    res.chunks_without_crc += 1
-                if msgs:
-                    good_chunks.append((pos, head.start_ns, head.end_ns))
-                    res.start_ns = head.start_ns if res.start_ns is None else min(res.start_ns, head.start_ns)
-                    res.end_ns = head.end_ns if res.end_ns is None else max(res.end_ns, head.end_ns)
-            elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
+                batch.append((pos, end, head, key, records, checked, _message_index(mm, end, size)))
+                batch_keys.add(key)
+                batch_bytes[0] += len(records)
+                if batch_bytes[0] >= _BATCH_BYTES:
+                    flush()
+                crc_to(end)
+                pos = end
+                continue
+            if op != OP_MESSAGE_INDEX:
+                flush()
+            if op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
                 try:
-                    msgs = _verify_records(mm[pos:end], schemas, channels, res=res, decoder=decoder,
-                                           blocks=blocks, decode=decode)
+                    _verify_records(mm[pos:end], schemas, channels, res=res, decoder=decoder,
+                                    blocks=blocks, decode=decode)
                 except (_BadRecordError, struct.error) as exc:
                     damage(pos, end, exc.reason if isinstance(exc, _BadRecordError) else 'record unreadable')
                     pos = end
@@ -774,13 +829,17 @@ def verify_mcap_file(path: Path, *, decode: bool = True) -> FileVerification:
             elif op == OP_DATA_END:
                 data_end = pos
                 (stored,) = _U32.unpack_from(mm, pos + 9) if length >= 4 else (0,)
-                if stored and not pending and zlib.crc32(mm[:pos]) != stored:
+                crc_to(pos)
+                if stored and not pending and dcrc[1] == pos and dcrc[0] != stored:
                     damage(8, pos, 'data-section CRC mismatch outside the chunks (index or metadata records)')
                 pos = end
                 break
             elif op == OP_FOOTER:
                 break
+            crc_to(end)
             pos = end
+        flush()
+        view.release()
         if data_end is None and not any('cut' in p[2] for p in pending):
             damage(pos, size, f'file cut at byte {size} (no data end, summary or footer)')
         elif data_end is not None:
@@ -908,20 +967,209 @@ def _verify_records(records: Any, schemas: dict[int, _SchemaRec], channels: dict
     return n
 
 
-def _check_blocks(blocks: dict[str, list[tuple[int, int, int]]], res: FileVerification) -> None:
-    """Index continuity per sensor: gaps and restarts are notes (a recording may hold them)."""
-    for sensor, seq in sorted(blocks.items()):
-        seq.sort()
-        gaps = restarts = overlaps = 0
-        for (_, f0, n0), (_, f1, _) in itertools.pairwise(seq):
-            if f1 == f0 + n0:
+def _message_index(mm: Any, pos: int, size: int) -> dict[int, Any] | None:
+    """``{channel id: (n, 2) array of (log time, offset)}`` of the MessageIndex records at ``pos``."""
+    import numpy as np
+
+    out: dict[int, Any] = {}
+    while pos + 15 <= size and mm[pos] == OP_MESSAGE_INDEX:
+        (length,) = _U64.unpack_from(mm, pos + 1)
+        end = pos + 9 + length
+        if end > size or length < 6:
+            return None
+        cid, nbytes = struct.unpack_from('<HI', mm, pos + 9)
+        if 6 + nbytes > length or nbytes % 16:
+            return None
+        out[cid] = np.frombuffer(mm, dtype='<u8', count=nbytes // 8, offset=pos + 15).reshape(-1, 2).copy()
+        pos = end
+    return out or None
+
+
+def _gather(u8: Any, starts: Any, width: int) -> Any:
+    """``(n, width)`` uint8 rows ``u8[starts[i]:starts[i] + width]``."""
+    import numpy as np
+
+    return u8[starts[:, None] + np.arange(width, dtype=np.int64)]
+
+
+def _fast_batch(items: Sequence[tuple[Any, dict[int, Any] | None]], schemas: dict[int, _SchemaRec],
+                channels: dict[int, _ChannelRec], *, res: FileVerification, decoder: _Decoder,
+                blocks: dict[str, list[Any]], decode: bool, checked: bool,
+                layouts: set[tuple[int, int]]) -> list[int] | None:
+    """Vectorised check of chunks (their records, their message index); None: walk them one by one.
+
+    The indexes only say where to look: every message record they name is checked in the
+    chunk itself (opcode, length, channel, log time); the records must tile each chunk
+    exactly (gaps hold schema/channel records, walked one by one; no record crosses a chunk
+    boundary); SampleBlocks are checked in numpy per layout (strings and sample count equal
+    to a fully parsed representative; stamp, rate and every sample checked in each message).
+    Other types are decoded once per (channel, size) when every chunk is CRC-checked (their
+    bytes are the writer's), each one otherwise. Returns the messages of each chunk.
+    """
+    import numpy as np
+
+    if any(index is None for _, index in items):
+        return None
+    parts = [bytes(r) for r, _ in items]
+    bounds = np.cumsum([0] + [len(p) for p in parts])
+    records = parts[0] if len(parts) == 1 else b''.join(parts)
+    u8 = np.frombuffer(records, dtype=np.uint8)
+    size = len(u8)
+    cid_l, log_l, off_l = [], [], []
+    for k, (_, index) in enumerate(items):
+        for cid, pairs in index.items():
+            cid_l.append(np.full(len(pairs), cid, dtype=np.int64))
+            log_l.append(pairs[:, 0])
+            off_l.append(pairs[:, 1].astype(np.int64) + int(bounds[k]))
+    cids, logs, offs = np.concatenate(cid_l), np.concatenate(log_l), np.concatenate(off_l)
+    order = np.argsort(offs, kind='stable')
+    offs, cids, logs = offs[order], cids[order], logs[order]
+    if not len(offs) or offs[0] < 0 or offs[-1] + 31 > size or np.any(u8[offs] != OP_MESSAGE):
+        return None
+    lens = np.ascontiguousarray(_gather(u8, offs + 1, 8)).view('<u8').ravel().astype(np.int64)
+    ends = offs + 9 + lens
+    if ends[-1] > size or np.any(lens < 22):
+        return None
+    chunk_of = np.searchsorted(bounds, offs, side='right') - 1
+    if np.any(np.searchsorted(bounds, ends - 1, side='right') - 1 != chunk_of):
+        return None   # a record would cross a chunk boundary
+    head = np.ascontiguousarray(_gather(u8, offs + 9, 14))
+    if np.any(head[:, :2].copy().view('<u2').ravel() != cids) or \
+            np.any(head[:, 6:14].copy().view('<u8').ravel() != logs):
+        return None
+    starts = np.concatenate(([0], ends))
+    stops = np.concatenate((offs, [size]))
+    gap = starts != stops
+    walked = []
+    for a, b in zip(starts[gap].tolist(), stops[gap].tolist(), strict=True):
+        if b < a:
+            return None
+        view = records[a:b]
+        for op, x, y in _records(view, base=a):
+            walked.append(a + x - 9)
+            if op == OP_MESSAGE:
+                return None
+            if op == OP_SCHEMA:
+                sc = _parse_schema(view, x, y)
+                schemas[sc.id] = sc
+            elif op == OP_CHANNEL:
+                ch = _parse_channel(view, x, y)
+                channels[ch.id] = ch
+    inner = bounds[1:-1]
+    if len(inner) and not np.all(np.isin(inner, np.concatenate((offs, np.asarray(walked, dtype=np.int64))))):
+        return None   # chunk boundaries must fall on record starts
+    inf_cache: dict[int, Any] = {}
+    count: dict[str, int] = {}
+    found: list[tuple[str, Any]] = []
+    for cid in np.unique(cids).tolist():
+        ch = channels.get(cid)
+        if ch is None:
+            raise _BadRecordError(f'message on unknown channel {cid}')
+        sel = cids == cid
+        count[ch.topic] = count.get(ch.topic, 0) + int(np.count_nonzero(sel))
+        if not decode:
+            continue
+        schema = schemas.get(ch.schema_id)
+        name = schema.name if schema else ''
+        d0, d1 = offs[sel] + 31, ends[sel]
+        if name.endswith('SampleBlock'):
+            _fast_sample_blocks(records, u8, d0, d1, logs[sel], topic=ch.topic, found=found,
+                                inf_cache=inf_cache)
+            continue
+        for a, b in zip(d0.tolist(), d1.tolist(), strict=True):
+            if checked and (cid, b - a) in layouts:
                 continue
-            if f1 > f0 + n0:
-                gaps += 1
-            elif f1 == 0 or f1 < f0:
-                restarts += 1
-            else:
-                overlaps += 1
+            why = decoder.check(name, schema.data if schema else b'', records[a:b])
+            if why:
+                raise _BadRecordError(f'{ch.topic}: {why}')
+            if checked:
+                layouts.add((cid, b - a))
+    for topic, k in count.items():
+        res.messages[topic] = res.messages.get(topic, 0) + k
+    for sensor, arr in found:
+        blocks.setdefault(sensor, []).append(arr)
+    return np.bincount(chunk_of, minlength=len(items)).tolist()
+
+
+def _fast_sample_blocks(records: Any, u8: Any, d0: Any, d1: Any, logs: Any, *, topic: str,
+                        found: list[tuple[str, Any]], inf_cache: dict[int, Any]) -> None:
+    """SampleBlock invariants of many messages at once (see :func:`_fast_batch`)."""
+    import numpy as np
+
+    def field(starts: Any, width: int, dtype: str) -> Any:
+        return np.ascontiguousarray(u8[starts[:, None] + np.arange(width)]).view(dtype).ravel()
+
+    isinf_by_residue = inf_cache     # byte residue -> cumulated inf flags (None: no inf at all)
+    lengths = d1 - d0
+    for length in np.unique(lengths).tolist():
+        todo = np.nonzero(lengths == length)[0]
+        while len(todo):
+            r0 = int(todo[0])
+            data0 = bytes(records[int(d0[r0]):int(d1[r0])])
+            why = _check_sample_block(data0)
+            if why:
+                raise _BadRecordError(f'{topic}: {why}')
+            layout = _sample_block_layout(data0)
+            starts = d0[todo]
+            cols = u8[starts[:, None] + layout['struct']]
+            same = np.all(cols == cols[0], axis=1)
+            group, todo = todo[same], todo[~same]
+            g0 = d0[group]
+            if np.any(field(g0 + 8, 4, '<u4') >= 1_000_000_000):
+                raise _BadRecordError(f'{topic}: SampleBlock: header stamp nanoseconds >= 1e9')
+            rate = field(g0 + layout['rate'], 8, '<f8')
+            if not np.all(np.isfinite(rate) & (rate > 0)):
+                raise _BadRecordError(f'{topic}: SampleBlock: sample_rate not finite and > 0')
+            first = field(g0 + layout['rate'] + 8, 8, '<u8').astype(np.int64)
+            n = layout['count']
+            if n:
+                s0 = g0 + layout['samples']
+                for r in np.unique(s0 % 8).tolist():
+                    if r not in isinf_by_residue:   # the whole batch read as float64 from byte r
+                        k = (len(u8) - r) // 8
+                        flags = np.isinf(np.frombuffer(records, dtype='<f8', count=k, offset=r))
+                        isinf_by_residue[r] = np.concatenate(([0], np.cumsum(flags))) if flags.any() else None
+                    cs = isinf_by_residue[r]
+                    if cs is None:
+                        continue
+                    sel = s0[s0 % 8 == r]
+                    k0 = (sel - r) // 8
+                    if np.any(cs[k0 + n] - cs[k0]):
+                        raise _BadRecordError(f'{topic}: SampleBlock: infinite sample')
+            arr = np.stack([logs[group].astype(np.int64), first, np.full(len(group), n, dtype=np.int64)],
+                           axis=1)
+            found.append((layout['sensor'], arr))
+
+
+def _sample_block_layout(data: bytes) -> dict[str, Any]:
+    """Byte positions of a (checked) SampleBlock: structure columns, rate, samples, count, sensor."""
+    import numpy as np
+
+    sensor, _, count = _sample_block_index(data)
+    pos = 8
+    for _ in range(4):
+        pos = _cdr_str(data, pos)
+    rate_rel = (pos + 7) & ~7
+    rate = rate_rel + 4
+    samples_rel = (rate_rel + 16 + 4 + 7) & ~7 if count else rate_rel + 20
+    samples = samples_rel + 4
+    cols = np.concatenate((np.arange(0, 4), np.arange(12, rate), np.arange(rate + 16, samples)))
+    return {'struct': cols, 'rate': rate, 'samples': samples, 'count': count, 'sensor': sensor}
+
+
+def _check_blocks(blocks: dict[str, list[Any]], res: FileVerification) -> None:
+    """Index continuity per sensor: gaps and restarts are notes (a recording may hold them)."""
+    import numpy as np
+
+    for sensor in sorted(blocks):
+        seq = np.concatenate([np.asarray(x, dtype=np.int64).reshape(-1, 3) for x in blocks[sensor]])
+        seq = seq[np.lexsort((seq[:, 1], seq[:, 0]))]
+        nxt = seq[:-1, 1] + seq[:-1, 2]
+        f1 = seq[1:, 1]
+        bad = f1 != nxt
+        gaps = int(np.count_nonzero(bad & (f1 > nxt)))
+        restarts = int(np.count_nonzero(bad & (f1 < nxt) & ((f1 == 0) | (f1 < seq[:-1, 1]))))
+        overlaps = int(np.count_nonzero(bad)) - gaps - restarts
         if gaps or restarts or overlaps:
             res.notes.append(f'sensor {sensor}: index continuity: {gaps} gap(s), {restarts} restart(s), '
                              f'{overlaps} overlap(s) in {len(seq)} blocks')
@@ -1394,9 +1642,10 @@ def record_main(argv: Sequence[str] | None = None) -> int:
         prog='srm record --recover',
         description='Repair killed or damaged recordings: keep every intact message, rebuild summary, '
         'index and metadata.yaml; the original file is kept as NAME.mcap.orig.')
-    parser.add_argument('--recover', nargs='+', metavar='DIR', required=True, help='bag directories')
+    parser.add_argument('--recover', action='store_true', required=True, help='recover the bags given')
+    parser.add_argument('dirs', nargs='+', metavar='DIR', help='bag directories')
     parser.add_argument('--no-backup', action='store_true', help='do not keep NAME.mcap.orig')
     ns = parser.parse_args(own)
-    return recover_main(ns.recover, backup=not ns.no_backup)
+    return recover_main(ns.dirs, backup=not ns.no_backup)
 
 
