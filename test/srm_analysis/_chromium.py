@@ -23,6 +23,8 @@ __all__ = ['chromium_path', 'render']
 _IMAGES_JS = (
     'JSON.stringify([...document.images].map(i => [i.alt, i.complete, i.naturalWidth, i.naturalHeight]))'
 )
+# navigation start to the end of the load event, ms (the page's own render time, browser start excluded)
+_LOAD_JS = "performance.getEntriesByType('navigation').map(e => e.loadEventEnd)[0] || -1"
 
 
 def chromium_path() -> str | None:
@@ -95,6 +97,9 @@ def render(
 ) -> dict[str, Any]:
     """Load ``page``; returns ``{'images': [(alt, complete, naturalWidth, naturalHeight)], 'errors': [...]}``.
 
+    ``load_ms`` in the result: navigation start to the end of the load event, ms (the
+    page's own load and render, without the browser's start-up).
+
     ``errors`` collects console errors, uncaught exceptions and failed loads (log entries of
     level error). A screenshot of the viewport is written to ``screenshot`` if given.
     """
@@ -156,6 +161,10 @@ def render(
                 'Runtime.evaluate', {'expression': _IMAGES_JS, 'returnByValue': True}, session=session
             )
             images = json.loads(result['result']['value'])
+            load = cdp.call(
+                'Runtime.evaluate', {'expression': _LOAD_JS, 'returnByValue': True}, session=session
+            )
+            load_ms = float(load['result'].get('value', -1))
             if screenshot is not None:
                 shot = cdp.call('Page.captureScreenshot', {'format': 'png'}, session=session, timeout=timeout)
                 screenshot.write_bytes(base64.b64decode(shot['data']))
@@ -174,7 +183,7 @@ def render(
                     errors.append(params['entry'].get('text', ''))
             with contextlib.suppress(ConnectionError, TimeoutError, RuntimeError):
                 cdp.call('Browser.close', timeout=5)
-            return {'images': images, 'errors': errors}
+            return {'images': images, 'errors': errors, 'load_ms': load_ms}
         finally:
             os.close(to_child_w)
             os.close(from_child_r)
