@@ -140,3 +140,17 @@ def test_progress_bar_on_a_terminal_only(tree: dict[str, Path], tmp_path: Path):
     assert code == 0 and 'firings: 100%' in shown
     code, quiet = run_on_pty([*args, '-o', str(tmp_path / 'b'), '--quiet'])
     assert code == 0 and 'firings:' not in quiet and 'index.html' in quiet
+
+
+def test_no_reports_links_the_report_beside_the_bag(tree: dict[str, Path], tmp_path: Path):
+    lab = tmp_path / 'lab'
+    shutil.copytree(tree['first'], lab / 'firing')
+    (lab / 'firing_report').mkdir()
+    (lab / 'firing_report' / 'report.html').write_text('<!DOCTYPE html><title>made earlier</title>')
+    shutil.copytree(tree['second'], lab / 'other')
+    out = tmp_path / 'out'
+    assert main([str(lab), '-o', str(out), '-q', '--no-reports', '--elevations', 'none']) == 0
+    rows = {r['name']: r for r in json.loads((out / 'campaign.json').read_text())['firings']}
+    assert rows['firing']['report'] == '../lab/firing_report/report.html'
+    assert 'report' not in rows['other']
+    assert not (out / 'reports').exists()

@@ -9,7 +9,10 @@ temperature sensitivity per motor and propellant (:mod:`srm_analysis.campaign_fi
 writes ``OUT/index.html`` (self-contained), ``OUT/campaign.csv``, ``OUT/campaign.parquet``
 (when pyarrow is installed), ``OUT/campaign.json``, ``OUT/sensitivity.csv``, the figures
 (PNG + CSV) and, unless ``--no-reports``, each firing's own report
-(``OUT/reports/<firing>/report.html``, :func:`srm_analysis.report.make_report`).
+(``OUT/reports/<firing>/report.html``, :func:`srm_analysis.report.make_report`, its offline
+flight at the first ``--elevations`` value; none with ``--elevations none``). With
+``--no-reports`` a row links the report ``srm report`` left beside its bag
+(``BAG_report/report.html``) when there is one.
 
 Execution: a process pool on all cores by default (``--workers N``), or the same tasks on a
 Dask cluster: ``--dask tcp://host:8786`` (an existing ``dask.distributed`` scheduler) or
@@ -298,21 +301,30 @@ def run_campaign(
     return [rows[i] for i in sorted(rows)]
 
 
-def _report_task(job: tuple[str, str], *, elevation: float) -> tuple[str, str]:
-    """One firing's report (worker side): ('', path) or (error, '')."""
+def _report_task(job: tuple[str, str], *, elevation: float | None) -> tuple[str, str]:
+    """One firing's report (worker side): ('', path) or (error, ''); no flight if ``elevation`` is None."""
     from srm_analysis.report import make_report
 
     bag, out = job
     try:
-        return '', str(make_report(bag, out, elevation=elevation))
+        page = make_report(bag, out, elevation=elevation or 45.0, offline_flight=elevation is not None)
+        return '', str(page)
     except Exception as exc:  # one report must not lose the others
         return f'{bag}: report not written ({type(exc).__name__}: {exc})'.splitlines()[0], ''
 
 
 def run_reports(
-    rows: Iterable[dict[str, Any]], out: Path, *, runner: _Runner, progress: bool, elevation: float = 45.0
+    rows: Iterable[dict[str, Any]],
+    out: Path,
+    *,
+    runner: _Runner,
+    progress: bool,
+    elevation: float | None = 45.0,
 ) -> None:
-    """Write each usable firing's report into ``out/reports/<report_dir>``; sets ``row['report']``."""
+    """Write each usable firing's report into ``out/reports/<report_dir>``; sets ``row['report']``.
+
+    ``elevation``: launch elevation of the report's offline flight, deg (None: no flight).
+    """
     jobs = {}
     by_bag = {}
     for r in rows:
@@ -328,6 +340,14 @@ def run_reports(
             r['notes'].append(err)
         else:
             r['report'] = os.path.relpath(page, out)
+
+
+def _link_existing_reports(rows: Iterable[dict[str, Any]], out: Path) -> None:
+    """With ``--no-reports``: link the report ``srm report`` left beside a bag (``BAG_report/``)."""
+    for r in rows:
+        page = Path(r['bag']).parent / f'{Path(r["bag"]).name}_report' / 'report.html'
+        if page.is_file():
+            r['report'] = os.path.relpath(page.resolve(), out.resolve())
 
 
 # --------------------------------------------------------------------------- command
@@ -392,7 +412,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 r['report_dir'] = report_dir_name(Path(r['bag']), roots)
             t_summary = time.perf_counter() - t0
             if not args.no_reports:
-                run_reports(rows, out, runner=runner, progress=show)
+                first = elevations[0] if elevations else None
+                run_reports(rows, out, runner=runner, progress=show, elevation=first)
+            else:
+                _link_existing_reports(rows, out)
             where = f'dask {args.dask}' if args.dask else f'{runner.workers} local process(es)'
         from srm_analysis.campaign_page import write_outputs
 
