@@ -83,6 +83,11 @@ def test_raw_bag_is_analysed_offline(raw_report: Path):
     plateau = [float(r['p_mean_Pa']) for r in p if 0.3 < float(r['t_s']) < 0.7]
     assert abs(np.mean(plateau) - 6.1e6) < 2e4  # smoothed mean follows the plateau
     assert 'offline trajectory disabled by --no-flight' in page  # degraded section says why
+    assert 'id="fig-l_star"' in page and 'The 150 is read in inches (3.81 m)' in page
+    assert 'L* below the limit at a very low grain temperature (233 K)' in page
+    lstar = _rows(raw_report / 'l_star.csv')
+    assert 2.7 < float(lstar[0]['l_star_m']) < 2.9 and float(lstar[-1]['l_star_m']) > 7.0
+    assert e['mode_kind'] == 'axial' and int(e['nearest_mode']) == 2  # 520 Hz: f_2 of SPRM-01
     assert '<script' not in page and 'http://' not in page and 'https://' not in page  # self-contained
 
 
@@ -299,7 +304,7 @@ def test_page_renders_in_headless_chromium(raw_report: Path, tmp_path: Path):
     assert seen['images'][0][2] == 0 and 'boom' in seen['errors']
     shot = tmp_path / 'shot.png'
     result = render(raw_report / 'report.html', screenshot=shot)
-    assert len(result['images']) == 5
+    assert len(result['images']) == 6  # with the L* figure
     assert all(complete and w > 0 and h > 0 for _, complete, w, h in result['images']), result['images']
     assert result['errors'] == []
     assert shot.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'

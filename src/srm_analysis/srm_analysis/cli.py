@@ -245,6 +245,16 @@ def analyze_bag(
             'scenario': firing.scenario,
         }
     )
+    summary['l_star'] = None
+    if motor and math.isfinite(grain_temperature):
+        from srm_analysis.errors import AnalysisReferenceError
+        from srm_analysis.modes import l_star_history
+
+        try:
+            ls = l_star_history(motor, propellant or None, grain_temperature=grain_temperature)
+            summary['l_star'] = {k: v for k, v in ls.items() if k not in ('t', 'l_star')}
+        except AnalysisReferenceError as exc:
+            notes2.append(str(exc))
     summary['notes'] = notes + notes2
     summary['notices'] = notices[:200]
     if damaged:
@@ -311,8 +321,9 @@ def _text(summary: dict[str, Any]) -> str:
     ls = summary.get('l_star')
     if ls:
         lines.append(
-            f'L* = V_free / A_t: {ls["initial"]:.3g} m at ignition to {ls["final"]:.3g} m at burnout '
-            f'(paper: L* < 150, read in cm = {ls["paper_limit"]:.2g} m; {ls["remark"]})'
+            f'L* = V_free / A_t: {ls["initial"]:.3g} m at ignition to {ls["final"]:.3g} m at burnout; '
+            f'paper: L* < 150 (read in inches: {ls["paper_limit"]:.3g} m): {ls["remark"]}'
+            + (f' (below until {ls["below_limit_until"]:.2f} s)' if ls.get('below_limit_until') else '')
         )
     for sid, s in summary['sensors'].items():
         status = s.get('status', 'analysed')

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -29,6 +30,7 @@ __all__ = [
     'axial_mode_numbers',
     'dominant_mode',
     'identify_mode',
+    'l_star_history',
     'mode_bins',
     'nearest_mode',
     'predicted_axial_modes',
@@ -76,6 +78,69 @@ def nearest_mode(frequency: float, modes: np.ndarray) -> tuple[int, float]:
 #: what an oscillation is: an axial acoustic mode, a non-acoustic low-frequency (bulk / L*)
 #: oscillation, neither, or unknown (no predicted modes or no frequency)
 MODE_KINDS = ('axial', 'bulk', 'unidentified', 'unknown')
+
+
+#: The paper's remark (Conclusions): "L* < 150, coupled with the very low grain initial
+#: temperatures (for example 233 K) can be very favourable for the appearance of a violent
+#: combustion instability zone (Fig. 5)". Read in inches: 150 in = 3.81 m. In metres every
+#: motor qualifies; in centimetres (1.5 m) the SPRM-01 itself (2.8 m at ignition here) would
+#: not, yet the paper attributes its violent 233 K firing (Fig. 5, SPRM-01) to a small L*;
+#: inches are the unit of the (US) literature on low-frequency L* instability.
+L_STAR_PAPER_LIMIT = 150 * 0.0254
+#: "very low" grain temperature of the remark, K (233 K is the paper's example; illustrative)
+L_STAR_COLD = 243.0
+
+
+def l_star_history(
+    motor: str | Path, propellant: str | Path | None, *, grain_temperature: float, step: float = 0.01
+) -> dict[str, Any]:
+    """Characteristic length ``L* = V_free / A_t`` (m) over the burn, from ``srm_stand.ballistics``.
+
+    Returns ``t`` (s after igniter start, every ``step`` s of the action time), ``l_star``
+    (m), ``initial``/``final`` (m), ``paper_limit`` (m, :data:`L_STAR_PAPER_LIMIT`),
+    ``below_limit_until`` (s, or None), and ``remark`` (the paper's remark applied).
+
+    Raises
+    ------
+    AnalysisReferenceError
+        Motor/propellant data missing or the grain temperature out of range.
+    """
+    from srm_stand import ballistics
+    from srm_stand.errors import SrmStandError
+
+    try:
+        m = ballistics.load_motor(motor)
+        prop = ballistics.load_propellant(propellant or m.propellant)
+        res = ballistics.simulate(
+            m, prop, T_i=float(grain_temperature), t_end=5.0, t_eval=np.arange(0.0, 5.0, step)
+        )
+    except (SrmStandError, ValueError) as exc:
+        raise AnalysisReferenceError(f'L*: {exc}') from None
+    a, b = res.action_time
+    sel = (res.t >= a) & (res.t <= b)
+    t = res.t[sel]
+    ls = res.volume[sel] / m.throat_area
+    lim = L_STAR_PAPER_LIMIT
+    below = t[ls < lim]
+    until = float(below[-1]) if below.size and ls[0] < lim else None
+    if ls[0] < lim and grain_temperature <= L_STAR_COLD:
+        remark = (
+            f'L* below the limit at a very low grain temperature ({grain_temperature:g} K): '
+            'favourable to a violent instability zone'
+        )
+    elif ls[0] < lim:
+        remark = f'L* below the limit, but the grain temperature ({grain_temperature:g} K) is not very low'
+    else:
+        remark = 'L* above the limit'
+    return {
+        't': t,
+        'l_star': ls,
+        'initial': float(ls[0]),
+        'final': float(ls[-1]),
+        'paper_limit': lim,
+        'below_limit_until': until,
+        'remark': remark,
+    }
 
 
 def identify_mode(frequency: float, modes: np.ndarray, tolerance: float = 0.15) -> tuple[str, int, float]:

@@ -97,6 +97,13 @@ _EVENT_FIELDS = (
     'flags',
     'frames',
     'close_reason',
+    # appended by issue 10 (absent from runs recorded before: None)
+    'edge_method',
+    'growth_rate',
+    'decay_rate',
+    'limit_amplitude_ratio',
+    'frequency_drift',
+    'mode_kind',
 )
 
 
@@ -169,7 +176,7 @@ def find_runs(paths: Sequence[str | Path]) -> list[Path]:
 
 
 def _fields(msg: Any, names: Sequence[str]) -> dict[str, Any]:
-    return {n: getattr(msg, n) for n in names}
+    return {n: getattr(msg, n, None) for n in names}
 
 
 def load_run(path: str | Path, *, skip_damaged: bool = False) -> RunData:
@@ -488,17 +495,20 @@ def fig_spectrogram(run: RunData, out: Path) -> list[Figure]:
         src = 'recorded /analysis/spectrum'
     else:
         x = np.nan_to_num(ch.samples - np.nanmean(ch.samples))
+        # the analysis' window and hop (durations) at this channel's rate
+        rated, _ = AnalysisConfig().for_rate(ch.sample_rate)
+        n, hop = rated.window_length, rated.hop
         freqs, times, psd_t = scipy.signal.spectrogram(
             x,
             fs=ch.sample_rate,
             window='hann',
-            nperseg=4096,
-            noverlap=3072,
+            nperseg=n,
+            noverlap=n - hop,
             detrend='linear',
             scaling='density',
         )
         psd = psd_t.T
-        src = 'offline STFT, Hann 4096, hop 1024'
+        src = f'offline STFT, Hann {n / ch.sample_rate:.4g} s, hop {hop / ch.sample_rate:.4g} s'
     keep = freqs <= fmax
     db = 10 * np.log10(np.maximum(psd[:, keep], np.finfo(float).tiny))
     fig, (ax, ax2) = plt.subplots(
@@ -612,6 +622,45 @@ def fig_timeline(run: RunData, out: Path) -> list[Figure]:
             png,
         )
     ]
+
+
+def fig_l_star(run: RunData, out: Path) -> str:
+    """L* = V_free / A_t over the burn (srm_stand.ballistics) with the paper's remark."""
+    import matplotlib.pyplot as plt
+
+    from srm_analysis.modes import L_STAR_PAPER_LIMIT, l_star_history
+
+    f = run.firing
+    if f is None or not f.motor or not math.isfinite(f.grain_temperature):
+        raise ReportError('no motor or grain temperature (/stand/firing): L* not computed')
+    ls = l_star_history(f.motor, f.propellant or None, grain_temperature=float(f.grain_temperature))
+    fig, ax = plt.subplots(figsize=(10, 3.4), layout='constrained')
+    ax.plot(ls['t'], ls['l_star'], color='#4a6fa5', label='L* = V_free / A_t (0-D ballistics)')
+    ax.axhline(L_STAR_PAPER_LIMIT, color='#d9534f', ls='--', label='paper: L* < 150 (in) = 3.81 m')
+    for e in run.events:
+        if e.get('start') is not None and e.get('end') is not None:
+            ax.axvspan(
+                e['start'], e['end'], color=_LEVEL_COLOURS.get(int(e['level']), '#f2c744'), alpha=0.25, lw=0
+            )
+    ax.set(
+        xlabel='t [s] (after igniter start; zones shaded in record time)',
+        ylabel='L* [m]',
+        title=f'{run.name}: chamber characteristic length',
+    )
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    png = _save(fig, out, 'l_star', ['t_s', 'l_star_m'], zip(ls['t'], ls['l_star'], strict=False))
+    remark = (
+        f'L* grows from {ls["initial"]:.2f} m at ignition to {ls["final"]:.2f} m at burnout as the grain '
+        'burns back. Paper (Conclusions): "smaller ratios between the free initial volume of burning '
+        'chamber and the nozzle critic area (L* < 150), coupled with the very low grain initial '
+        'temperatures (for example 233 K) can be very favourable for the appearance of a violent '
+        'combustion instability zone". The 150 is read in inches (3.81 m): in metres every motor would '
+        'qualify, in centimetres (1.5 m) the SPRM-01 itself would not, yet the paper attributes its '
+        'violent 233 K firing (Fig. 5) to it. '
+        f'This run: {ls["remark"]} (T_i {f.grain_temperature:g} K).'
+    )
+    return _img(Figure('l_star', 'Chamber characteristic length L*', remark, png))
 
 
 def _operating_point(run: RunData) -> tuple[str, float, float, float, float] | None:
@@ -738,7 +787,12 @@ def fig_flight(run: RunData, out: Path) -> list[Figure]:
 
     fl = run.flight
     nom = run.flight_summary.get('nominal_traj')
-    src = 'recorded /flight/state' if run.flight_source == 'recorded' else 'computed offline from the thrust'
+    if run.flight_source == 'recorded':
+        src = 'recorded /flight/state'
+    elif run.thrust_sensor() is not None:
+        src = 'computed offline from the thrust'
+    else:
+        src = 'computed offline from a thrust derived from the chamber pressure'
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), layout='constrained')
     for ax, k, unit in zip(axes, ('v', 'x', 'y'), ('m/s', 'm', 'm'), strict=False):
         ax.plot(fl['t'], fl[k], label='this run')
@@ -855,6 +909,10 @@ def _event_table(events: Sequence[dict[str, Any]]) -> str:
         'peak_frequency',
         'median_frequency',
         'nearest_mode_frequency',
+        'mode_kind',
+        'growth_rate',
+        'decay_rate',
+        'limit_amplitude_ratio',
         'max_dc_shift_relative',
         'close_reason',
     )
@@ -869,6 +927,10 @@ def _event_table(events: Sequence[dict[str, Any]]) -> str:
             'peak f [Hz]',
             'median f [Hz]',
             'nearest mode [Hz]',
+            'what',
+            'growth [1/s]',
+            'decay [1/s]',
+            'limit p2p/p_mean',
             'max DC shift',
             'closed by',
         )
@@ -881,7 +943,7 @@ def _event_table(events: Sequence[dict[str, Any]]) -> str:
             if c == 'level':
                 v = LEVEL_NAMES[int(v)]
             elif (
-                c in ('peak_amplitude_ratio', 'max_dc_shift_relative')
+                c in ('peak_amplitude_ratio', 'max_dc_shift_relative', 'limit_amplitude_ratio')
                 and isinstance(v, float)
                 and math.isfinite(v)
             ):
@@ -1008,18 +1070,25 @@ def make_report(
                 'no /flight/state in the run and no trajectory could be computed'
                 + (f' ({run.notes[-1]})' if run.notes else '')
             )
-        note = (
-            ''
-            if run.flight_source == 'recorded'
-            else _note(
-                f'The run has no /flight/state: trajectory computed offline from its thrust with srm_flight '
-                f'(elevation {elevation:g} deg, rocket r127).'
+        if run.flight_source == 'recorded':
+            note = ''
+        elif run.thrust_sensor() is not None:
+            note = _note(
+                f'The run has no /flight/state: trajectory computed offline from its thrust channel '
+                f'{run.thrust_sensor()} with srm_flight (elevation {elevation:g} deg, rocket r127).'
             )
-        )
+        else:
+            motor = run.firing.motor if run.firing is not None and run.firing.motor else 'sprm01 (assumed)'
+            note = _note(
+                f'The run has no /flight/state and no thrust channel: trajectory computed offline with '
+                f'srm_flight from a thrust derived from its chamber pressure (C_F p A_t of motor {motor}; '
+                f'elevation {elevation:g} deg, rocket r127).'
+            )
         return note + _flight_table(run.flight_summary) + ''.join(_img(f) for f in fig_flight(run, out))
 
     section('Pressure', 'pressure', pressure)
     section('Spectrum', 'spectrum', spectrum)
+    section('Chamber characteristic length L*', 'lstar', lambda: fig_l_star(run, out))
     section('Instability timeline and events', 'timeline', timeline)
     section('Predicted response', 'response', response)
     section('Trajectory', 'flight', flight)
@@ -1141,8 +1210,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     show = _progress_enabled(args.quiet)
     jobs = args.jobs or os.cpu_count() or 1
     jobs = max(1, min(jobs, len(runs)))
-    opts = {'elevation': args.elevation, 'reference': args.reference, 'offline_flight': not args.no_flight,
-            'skip_damaged': args.skip_damaged}
+    opts = {
+        'elevation': args.elevation,
+        'reference': args.reference,
+        'offline_flight': not args.no_flight,
+        'skip_damaged': args.skip_damaged,
+    }
     status = 0
     results: dict[int, str] = {}
     if jobs == 1:
