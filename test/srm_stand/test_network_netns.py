@@ -10,6 +10,7 @@ CAP_NET_ADMIN).
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -154,3 +155,110 @@ def test_graph_split_over_two_namespaces(namespaces: tuple[str, str], tmp_path: 
     for pid, entries in sockets.items():
         udp = {e.address for e in entries if e.protocol.startswith('udp')}
         assert udp and udp <= {ADDR_A, ADDR_B}, (pid, udp)
+
+
+#: A participant that is not part of the graph: plain rclpy, no srm settings. It subscribes to
+#: the pressure blocks and publishes forged ones (sensor 'intruder') for SECONDS s, then prints
+#: how many blocks it received.
+INTRUDER = '''
+import array, sys, time
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from srm_interfaces.msg import SampleBlock
+rclpy.init()
+node = rclpy.create_node('intruder')
+qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+got = []
+node.create_subscription(SampleBlock, '/stand/pressure/block', lambda m: got.append(m.sensor_id), qos)
+pub = node.create_publisher(SampleBlock, '/stand/pressure/block', qos)
+end = time.monotonic() + float(sys.argv[1])
+k = 0
+while time.monotonic() < end:
+    m = SampleBlock()
+    m.sensor_id, m.quantity, m.unit, m.sample_rate, m.first_index = 'intruder', 'pressure', 'Pa', 20000.0, k
+    m.samples = array.array('d', [6.6e6] * 200)
+    pub.publish(m)
+    k += 1
+    rclpy.spin_once(node, timeout_sec=0.02)
+print('received', sum(1 for s in got if s != 'intruder'), 'published', k, flush=True)
+'''
+
+
+def _intruder_env(server: str | None) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith(('SRM_', 'ROS_DISCOVERY', 'ROS_SUPER', 'FASTRTPS_', 'ROS_SECURITY'))}
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'  # ROS 2's default: multicast discovery on the LAN
+    if server:
+        env['ROS_DISCOVERY_SERVER'] = server
+    return env
+
+
+def _run_with_intruder(lab: Lab, tmp_path: Path, server_known: bool) -> tuple[dict[str, int], str]:
+    """Stand A (server, replay, recorder), control room B (recorder), intruder C; returns
+    (B's recorded counts, the intruder's last line)."""
+    (a, b, c), (addr_a, _, _) = lab.hosts, lab.addrs
+    env = dict(os.environ, SRM_NETWORK='lab', SRM_DISCOVERY_SERVER=f'{addr_a}:11811')
+    py = sys.executable
+    server = _in_ns(a, [py, '-m', 'srm_stand.cli', 'discovery-server', '--listen', addr_a],
+                    tmp_path / 'ds.log', env)
+    procs = []
+    try:
+        time.sleep(1.0)
+        rec = [py, '-m', 'srm_stand.recorder_node', '--ros-args', '-p', 'topics:=[/stand/pressure/block]',
+               '-p']
+        rec_b = _in_ns(b, [*rec, f'output:={tmp_path / "rec_b"}'], tmp_path / 'rec_b.log', env)
+        intruder = _in_ns(c, [py, '-c', INTRUDER, '14'], tmp_path / 'intruder.log',
+                          _intruder_env(f'{addr_a}:11811' if server_known else None))
+        procs += [rec_b, intruder]
+        time.sleep(3.0)
+        replay = _in_ns(a, [py, '-m', 'srm_stand.replay_node', '--ros-args', '-p', f'bag:={BAG}',
+                            '-p', 'rate:=1.0', '-p', 'wait_for_subscribers:=1', '-p', 'wait_timeout:=60.0',
+                            '-p', 'wait_topics:=[/stand/pressure/block]'], tmp_path / 'replay.log', env)
+        procs.append(replay)
+        assert replay.wait(timeout=90) == 0, (tmp_path / 'replay.log').read_text()
+        assert intruder.poll() is None, 'the intruder ended before the replay: the test proves nothing'
+        assert intruder.wait(timeout=60) == 0, (tmp_path / 'intruder.log').read_text()
+        time.sleep(1.0)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        server.send_signal(signal.SIGINT)
+        server.wait(timeout=10)
+    last = (tmp_path / 'intruder.log').read_text().strip().splitlines()[-1]
+    return _counts(tmp_path / 'rec_b'), last
+
+
+def test_intruder_without_the_server_sees_and_injects_nothing(lab3: Lab, tmp_path: Path) -> None:
+    """A default-configured ROS 2 participant on the same segment (multicast discovery) neither
+    receives a block nor gets a forged one recorded: the lab graph has no multicast and talks
+    only to the peers the discovery server names."""
+    if not BAG.exists():
+        pytest.skip(f'{BAG} not generated')
+    counts, last = _run_with_intruder(lab3, tmp_path, server_known=False)
+    received, published = (int(x) for x in re.findall(r'\d+', last))
+    assert published > 100  # it did try
+    assert received == 0, last
+    assert counts['/stand/pressure/block'] == _counts(BAG)['/stand/pressure/block']
+
+
+def test_intruder_that_knows_the_server_joins_without_dds_security(lab3: Lab, tmp_path: Path) -> None:
+    """The known limit (docs/network.md): without DDS Security (the wheels' Fast DDS has no
+    plugins) a participant that knows the discovery server's address joins the graph, reads
+    the blocks and gets forged ones recorded. When a Fast DDS with the plugins is installed,
+    `--security` must be used and this test is skipped."""
+    from srm_stand.security import fastdds_has_security
+
+    if fastdds_has_security()[0]:
+        pytest.skip('this Fast DDS has the security plugins: the graph is run with --security')
+    if not BAG.exists():
+        pytest.skip(f'{BAG} not generated')
+    counts, last = _run_with_intruder(lab3, tmp_path, server_known=True)
+    received, _ = (int(x) for x in re.findall(r'\d+', last))
+    assert received > 0, last
+    assert counts['/stand/pressure/block'] > _counts(BAG)['/stand/pressure/block']
