@@ -122,6 +122,8 @@ PARAMETERS: dict[str, tuple[Any, str, tuple[float, float] | None]] = {
         'Exit when the first session ends (BYE or timeout): tests, benchmarks.',
         None,
     ),
+    'timing_file': ('', 'Write (sensor, first_index, publish time ns) of every block here at exit (.npz): '
+                    'benchmarks measure block-to-verdict latency from it.', None),
     'stats_file': ('', 'Write the acquisition counters as JSON here at exit.', None),
 }
 
@@ -166,6 +168,7 @@ class _Publishers:
         self._decim: dict[str, tuple[str, Decimator]] = {}
         self._fluid, self._wrench = FluidPressure(), WrenchStamped()
         self.published = 0
+        self.timing: dict[str, tuple[array.array, array.array]] | None = {} if p['timing_file'] else None
         self._window = int(p['ack_window'])
         self._unacked: dict[str, int] = {}
         self.ack_waits = 0
@@ -218,6 +221,10 @@ class _Publishers:
         m.samples = array.array('d', block.samples.astype('<f8', copy=False).tobytes())
         pub.publish(m)
         self.published += 1
+        if self.timing is not None:
+            idx, ns = self.timing.setdefault(block.sensor_id, (array.array('q'), array.array('q')))
+            idx.append(block.first_index)
+            ns.append(time.time_ns())
         if self._window:
             n = self._unacked.get(topic, 0) + 1
             if n >= self._window:
@@ -471,6 +478,12 @@ class AcquireNode(GraphNode):
                 continue
             if proc.returncode:
                 self._log('error', f'report failed: {err.decode(errors="replace").strip().splitlines()[-1:]}')
+        if self.pubs.timing:
+            import numpy as np
+
+            np.savez(self.params['timing_file'], **{f'{k}.{w}': np.frombuffer(a, dtype=np.int64)
+                                                    for k, v in self.pubs.timing.items()
+                                                    for w, a in zip(('index', 'ns'), v, strict=True)})
         path = self.params['stats_file']
         if path:
             Path(path).write_text(
