@@ -17,7 +17,7 @@ by the ``SRM_NETWORK`` environment variable (docs/network.md):
     of one host. The profile is written to a cache file of its own.
 
 :func:`configure_environment` turns those settings into the variables Fast DDS and rmw read;
-every node calls it (through :func:`apply_to_process`) before ``rclpy.init``, and the
+every node calls it (:func:`configure_process`, from ``run_node``) before ``rclpy.init``; the
 launcher gives its result to the child processes. This module does not import rclpy.
 """
 
