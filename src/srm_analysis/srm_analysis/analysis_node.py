@@ -23,7 +23,6 @@ import time
 from dataclasses import fields
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import SingleThreadedExecutor
@@ -53,8 +52,11 @@ __all__ = ['PARAMETERS', 'AnalysisNode', 'main']
 _F = float('inf')
 #: name -> (description, (min, max) or None); defaults from AnalysisConfig
 PARAMETERS: dict[str, tuple[str, tuple[float, float] | None]] = {
-    'window_length': ('STFT window length, samples (4096 = 4.9 Hz bins at 20 kHz)', (16, 1 << 20)),
-    'hop': ('STFT hop, samples; one status per hop', (1, 1 << 20)),
+    'window_duration': ('STFT window, s (0.2048 s = 4.88 Hz bins at any sample rate)', (1e-3, 60.0)),
+    'hop_duration': ('STFT hop, s; one status per hop', (1e-4, 60.0)),
+    'frequency_resolution': ('STFT bin spacing, Hz (> 0: window = 1 / this; 0: window_duration)', (0.0, 1e3)),
+    'window_length': ('STFT window, samples: > 0 overrides window_duration (0: the duration)', (0, 1 << 22)),
+    'hop': ('STFT hop, samples: > 0 overrides hop_duration (0 = from the duration)', (0, 1 << 22)),
     'window': ('scipy.signal window name (periodic)', None),
     'detrend': ("per-frame detrend before windowing: 'none', 'constant' or 'linear'", None),
     'band_low': ('dominant-mode search band, low edge, Hz', (0.0, 1e6)),
@@ -73,6 +75,9 @@ PARAMETERS: dict[str, tuple[str, tuple[float, float] | None]] = {
     'n_modes': ('number of predicted axial modes f_k = k a / (2 L)', (1, 50)),
     'mode_tolerance': ('mode tracking: max frequency step within one track, Hz', (0.0, 1e5)),
     'reset_backjump': ('first_index going back by more than this (s) starts a new record', (1e-3, 1e6)),
+    'axial_tolerance': ('an oscillation within this fraction of f_1 of f_k is axial mode k', (1e-3, 0.49)),
+    'event_history': ('samples kept to refine an event at its close (edges, rates), s', (0.0, 600.0)),
+    'edge_bandwidth': ('relative half-bandwidth isolating an event oscillation (envelope)', (0.05, 0.9)),
     'perturbed_threshold': ('amplitude ratio p2p/mean entering PERTURBED', (1e-6, 1.0)),
     'unstable_threshold': ('amplitude ratio p2p/mean entering UNSTABLE', (1e-6, 10.0)),
     'hysteresis': ('a level is left below (1 - hysteresis) x its entry threshold', (0.0, 0.99)),
@@ -169,7 +174,8 @@ class AnalysisNode(GraphNode):
         self.events_published = 0
         self.create_timer(1.0, self._on_timer)
         self.get_logger().info(
-            f'analysis: window {self.config.window_length} hop {self.config.hop} ({self.config.window}), '
+            f'analysis: window {self.config.window_seconds:g} s hop {self.config.hop_duration:g} s '
+            f'({self.config.window}), '
             f'reference {self.analyzer.reference.kind if self.analyzer.reference else "none"}, '
             f'modes {[round(f, 1) for f in self.analyzer.modes]} Hz'
         )
@@ -320,12 +326,9 @@ class AnalysisNode(GraphNode):
 
     # ----------------------------------------------------------------- outputs
     def on_shutdown(self, executor: SingleThreadedExecutor) -> None:
-        """Close and publish the open events, and let DDS deliver them (0.3 s)."""
+        """Close and publish the open events (run_node then waits until they are acknowledged)."""
         try:
             self.end_of_data('shutdown')
-            deadline = time.monotonic() + 0.3
-            while time.monotonic() < deadline and rclpy.ok():
-                executor.spin_once(timeout_sec=0.05)
         except Exception as exc:
             self.get_logger().error(f'open events not published at shutdown ({type(exc).__name__}: {exc})')
 
@@ -419,8 +422,8 @@ class AnalysisNode(GraphNode):
         s.time = st.time
         s.sample_rate = st.sample_rate
         s.bin_spacing = st.bin_spacing
-        s.window_length = c.window_length
-        s.hop = c.hop
+        s.window_length = int(st.window_length)  # this sensor's, from window_duration at its rate
+        s.hop = int(st.hop)
         s.window = c.window
         s.detrend = c.detrend or 'none'
         s.psd = array.array('d', st.psd.tobytes())
@@ -453,13 +456,20 @@ class AnalysisNode(GraphNode):
             m.flags = int(ev.flags)
             m.frames = int(ev.frames)
             m.close_reason = ev.close_reason
+            m.edge_method, m.edge_threshold = ev.edge_method, ev.edge_threshold
+            m.detect_start, m.detect_end = ev.detect_start, ev.detect_end
+            m.growth_rate, m.decay_rate = ev.growth_rate, ev.decay_rate
+            m.limit_amplitude_ratio, m.frequency_drift = ev.limit_amplitude_ratio, ev.frequency_drift
+            m.mode_kind = ev.mode_kind
             self.pub_event.publish(m)
             self.events_published += 1
             log = self.get_logger().warning if ev.level >= PERTURBED else self.get_logger().info
             log(
                 f'{ev.sensor_id}: {LEVEL_NAMES[ev.level]} event {ev.event_id} {ev.start:.3f}-{ev.end:.3f} s, '
                 f'peak p2p/mean {ev.peak_amplitude_ratio:.3f} at {ev.peak_frequency:.1f} Hz, '
-                f'max DC shift {ev.max_dc_shift_relative:+.3f}'
+                f'max DC shift {ev.max_dc_shift_relative:+.3f}; {ev.mode_kind}, '
+                f'growth {ev.growth_rate:.1f} /s, '
+                f'decay {ev.decay_rate:.1f} /s (edges: {ev.edge_method}; flagged at {ev.detect_start:.3f} s)'
             )
 
     def _publish_diagnostics(self) -> None:

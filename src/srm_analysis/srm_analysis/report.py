@@ -34,6 +34,7 @@ import base64
 import csv
 import html
 import io
+import json
 import math
 import os
 import sys
@@ -1040,8 +1041,11 @@ def make_report(
             body = _note(f'Section not available: {exc}'.splitlines()[0])
         sections.append(f'<section id="{anchor}"><h2>{html.escape(title)}</h2>{body}</section>')
 
+    stats_file = Path(run.path) / 'run_stats.json'  # srm run / srm demo accounting (issue 9)
+    live_problems = json.loads(stats_file.read_text()).get('problems', []) if stats_file.is_file() else []
     src_note = {
-        'recorded': 'Analysis: recorded /analysis/* topics of the run.',
+        'recorded': 'Analysis: live, the recorded /analysis/* topics of the analysis node.'
+        + (f' The live run reported: {"; ".join(live_problems)}.' if live_problems else ''),
         'offline': 'Analysis: the run has no /analysis/status topic, so it was computed offline here '
         "with srm_analysis.pipeline.Analyzer (the live node's class, default settings).",
     }.get(run.analysis_source, 'Analysis: not available.')
@@ -1070,8 +1074,14 @@ def make_report(
                 'no /flight/state in the run and no trajectory could be computed'
                 + (f' ({run.notes[-1]})' if run.notes else '')
             )
-        if run.flight_source == 'recorded':
-            note = ''
+        if run.flight_source == 'recorded':  # live result of the flight node (issue 9)
+            fs = run.flight_summary or {}
+            why = fs.get('status_reason') or 'no reason given'
+            note = _note(
+                f'Live result of the flight node, INCOMPLETE ({why}): '
+                'the numbers below are those of a shortened flight and must not be trusted.'
+                if fs.get('status') == 1 else 'Live result: the recorded /flight/* topics of the flight node.'
+            )
         elif run.thrust_sensor() is not None:
             note = _note(
                 f'The run has no /flight/state: trajectory computed offline from its thrust channel '

@@ -53,7 +53,7 @@ SIGTERM_TIMEOUT = 5.0
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 #: launcher name -> ROS node name (readiness reports, statistics)
 ROS_NAMES = {'recorder': 'recorder', 'analysis': 'analysis_node', 'flight': 'flight',
-             'foxglove': 'foxglove_bridge', 'replay': 'replay_node'}
+             'foxglove': 'foxglove_bridge', 'replay': 'replay_node', 'acquire': 'acquire_node'}
 #: nodes whose work the launcher waits for after the replay (their statistics say done)
 WORKERS = ('analysis', 'flight')
 #: at most this long after the replay for them to be done, s
@@ -167,26 +167,22 @@ class Graph:
 
 
 def _check_modules(modules: dict[str, str], notes: list[str]) -> set[str]:
-    """Names whose module exists and imports (checked in parallel child interpreters)."""
-    procs = {}
+    """Names whose module exists (found without importing it: the node imports it once).
+
+    A module that exists but does not import makes its node exit with
+    :data:`srm_stand.node_boot.IMPORT_FAILED` and one line saying why; the launcher then
+    stops the graph (checking the imports beforehand in child interpreters cost seconds).
+    """
+    ok = set()
     for name, module in modules.items():
         try:
             found = importlib.util.find_spec(module) is not None
         except (ImportError, ValueError):
             found = False
-        if not found:
-            notes.append(f'{name}: module {module} not found, node not started')
-            continue
-        procs[name] = subprocess.Popen([sys.executable, '-c', f'import {module}'], stdout=subprocess.DEVNULL,
-                                       stderr=subprocess.PIPE, text=True)
-    ok = set()
-    for name, proc in procs.items():
-        _, err = proc.communicate()
-        if proc.returncode == 0:
+        if found:
             ok.add(name)
         else:
-            last = (err.strip().splitlines() or ['unknown error'])[-1]
-            notes.append(f'{name}: module {modules[name]} does not import ({last}), node not started')
+            notes.append(f'{name}: module {module} not found, node not started')
     return ok
 
 
@@ -258,8 +254,13 @@ def _build(args: argparse.Namespace, record: Path | None, notes: list[str],
     if getattr(args, 'source', None):
         # Live source instead of a bag: the acquisition node publishes the stand topics.
         acquire = [*params, '-p', f'source:={args.source}']
-        if subscribers:
-            acquire += ['-p', f'wait_for_subscribers:={subscribers}']
+        # The replay's start-up barrier: the source is opened once every node is up and matched.
+        waits = [ROS_NAMES[sp.name] for sp in specs if sp.name in ('recorder', *WORKERS)]
+        if waits:
+            acquire += ['-p', f'graph_wait_nodes:=[{",".join(waits)}]']
+        if any(sp.name == 'recorder' for sp in specs):
+            acquire += ['-p', 'graph_recorder:=recorder']
+        acquire += stats('acquire')
         specs.append(NodeSpec('acquire', NODES['acquire'], acquire))
     elif args.bag is not None or not args.no_replay:
         replay = [*params]

@@ -506,6 +506,7 @@ class ReplayNode(GraphNode):
 
     def _run(self) -> None:
         p = self._params
+        self._warm_up()  # while the other nodes are still starting
         if not self._wait_for_subscribers() or not self._wait_for_graph():
             return
         for pub, raw in self._firing:
@@ -513,7 +514,6 @@ class ReplayNode(GraphNode):
         margin_ns = round(p['spin_margin'] * _NS)
         window = self._window = int(p['afap_window'])
         cond, pl = self._cond, self.player
-        self._warm_up()
         self._publish_status()
         self.get_logger().info(
             f'playing {self.bag.path} ({pl.start:.3f} to {pl.end:.3f} s, '

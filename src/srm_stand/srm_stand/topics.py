@@ -3,14 +3,14 @@
 One table for the nodes (their publishers and subscriptions), the recorder (which subscribes
 to all of them up front, before any publisher exists), the Foxglove bridge, the launcher
 (start-up barrier and end-to-end accounting) and the run report. This module never imports
-rclpy; :func:`srm_stand.base_node.qos_profile` turns a :class:`Topic` into a ``QoSProfile``.
+rclpy (nor numpy: the launcher imports it); :func:`srm_stand.base_node.qos_profile` turns a
+:class:`Topic` into a ``QoSProfile``. The stand names equal those of :mod:`srm_stand.bag_io`
+(the canonical bag layout), which a test checks.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-
-from srm_stand.bag_io import FIRING_TOPIC, PRESSURE_BLOCK_TOPIC, THRUST_BLOCK_TOPIC
 
 __all__ = [
     'ANALYSIS_EVENTS',
@@ -69,11 +69,11 @@ class Topic:
 
 
 # -- stand (replay node, or a live DAQ publishing the same topics) ----------------------------
-STAND_PRESSURE_BLOCK = Topic(PRESSURE_BLOCK_TOPIC, 'srm_interfaces/msg/SampleBlock', publisher='replay')
-STAND_THRUST_BLOCK = Topic(THRUST_BLOCK_TOPIC, 'srm_interfaces/msg/SampleBlock', publisher='replay')
+STAND_PRESSURE_BLOCK = Topic('/stand/pressure/block', 'srm_interfaces/msg/SampleBlock', publisher='replay')
+STAND_THRUST_BLOCK = Topic('/stand/thrust/block', 'srm_interfaces/msg/SampleBlock', publisher='replay')
 STAND_PRESSURE = Topic('/stand/pressure', 'sensor_msgs/msg/FluidPressure', depth=1000, publisher='replay')
 STAND_THRUST = Topic('/stand/thrust', 'geometry_msgs/msg/WrenchStamped', depth=1000, publisher='replay')
-STAND_FIRING = Topic(FIRING_TOPIC, 'srm_interfaces/msg/FiringInfo', transient_local=True, depth=1,
+STAND_FIRING = Topic('/stand/firing', 'srm_interfaces/msg/FiringInfo', transient_local=True, depth=1,
                      publisher='replay')
 CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', depth=100, publisher='replay')
 REPLAY_STATUS = Topic('/stand/replay/status', 'srm_interfaces/msg/ReplayStatus', transient_local=True,
