@@ -27,9 +27,10 @@ def test_vacuum_parabola(rocket, el) -> None:
     v0 = 300.0
     r = simulate(rocket, None, elevation_deg=el, options=o, rail=False, initial_speed=v0)
     th = math.radians(el)
-    assert r.summary.range == pytest.approx(v0**2 * math.sin(2 * th) / G0, rel=1e-6)
-    assert r.summary.apogee == pytest.approx((v0 * math.sin(th)) ** 2 / (2 * G0), rel=1e-6)
-    assert r.summary.flight_time == pytest.approx(2 * v0 * math.sin(th) / G0, rel=1e-6)
+    # rtol 1e-5: the smooth vacuum flight is then within a few 1e-6 of the parabola
+    assert r.summary.range == pytest.approx(v0**2 * math.sin(2 * th) / G0, rel=1e-5)
+    assert r.summary.apogee == pytest.approx((v0 * math.sin(th)) ** 2 / (2 * G0), rel=1e-5)
+    assert r.summary.flight_time == pytest.approx(2 * v0 * math.sin(th) / G0, rel=1e-5)
 
 
 def test_energy_without_drag(rocket) -> None:
@@ -104,7 +105,7 @@ def test_events_order_and_summary(rocket) -> None:
     assert s.propellant_burned == pytest.approx(curve.total_impulse / (G0 * rocket.isp), rel=1e-4)
     dec = r.decimated(2000)
     assert len(dec['t']) <= 2000 and dec['t'][0] == 0.0 and dec['t'][-1] == r.t[-1]
-    assert RTOL == 1e-6 and len(ATOL) == 7
+    assert RTOL == 1e-5 and len(ATOL) == 7
 
 
 def test_chunked_advance_equals_one_shot(rocket) -> None:

@@ -31,7 +31,7 @@ import numpy as np
 from srm_flight.errors import FlightError
 from srm_flight.rocket import load_rocket
 from srm_flight.thrust import load_thrust
-from srm_flight.trajectory import FlightResult, check_elevation, simulate
+from srm_flight.trajectory import MISALIGNMENT_CONVENTION, FlightResult, check_elevation, simulate
 
 __all__ = ['SUMMARY_KEYS', 'TRAJECTORY_KEYS', 'compare_main', 'fly', 'main']
 
@@ -87,10 +87,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if args and args[0] == 'compare':
         return compare_main(args[1:])
+    if args and args[0] in ('dispersion', 'sensitivity'):
+        from srm_flight import dispersion_cli
+
+        sub = dispersion_cli.dispersion_main if args[0] == 'dispersion' else dispersion_cli.sensitivity_main
+        return sub(args[1:])
     parser = argparse.ArgumentParser(
         prog='srm fly',
         description='Pitch-plane trajectory from a thrust source (bag dir, .csv, .eng). '
-        "'srm fly compare --help' for nominal vs perturbed.",
+        "'srm fly compare --help' for nominal vs perturbed, 'srm fly dispersion --help' for the "
+        "Monte Carlo dispersion and safety interval, 'srm fly sensitivity --help' for the "
+        'one-at-a-time sensitivities.',
     )
     parser.add_argument('--thrust', required=True, help='bag directory, .csv (time s, thrust N) or .eng')
     parser.add_argument('--elevation', required=True, type=float, help='launch elevation, deg, in (0, 90)')
@@ -120,8 +127,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     s = result.summary.contract()
     print(f'thrust {ns.thrust}   elevation {ns.elevation:g} deg   rocket {ns.rocket}')
+    sm = result.summary
+    print(
+        f'  misalignment: delta {1e3 * sm.misalignment_angle:+.3f} mrad, '
+        f'e {1e3 * sm.misalignment_offset:+.3f} mm '
+        f'(rocket file; {MISALIGNMENT_CONVENTION})'
+    )
+    if math.isfinite(sm.critical_period):
+        verdict = 'exceeds' if s['burn_exceeds_critical_period'] else 'does NOT exceed'
+        print(
+            f'  initial critical period {sm.critical_period:.3f} s after rail exit (incidence response to a '
+            f'unit tip-off decayed to 1/e), pitch period {sm.pitch_period:.3f} s: the burn after rail exit '
+            f'({sm.burnout_time - sm.rail_exit_time:.3f} s) {verdict} it'
+        )
     for k, v in s.items():
-        print(f'  {k:<22} {v:.6g}' if isinstance(v, float) else f'  {k:<22} {v}')
+        if k == 'misalignment_sign_convention':
+            continue
+        print(f'  {k:<30} {v:.6g}' if isinstance(v, float) else f'  {k:<30} {v}')
     return 0
 
 
@@ -210,6 +232,13 @@ def compare_main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--rocket', default='r127')
     parser.add_argument('-o', '--output', type=Path, default=Path('flight_compare'), help='output directory')
     parser.add_argument('--json', action='store_true', help='print the table as JSON on stdout')
+    parser.add_argument(
+        '--dispersion',
+        action='store_true',
+        help='also a Monte Carlo dispersion of both firings (same draws) side by side',
+    )
+    parser.add_argument('--n', type=int, default=1000, help='dispersion samples (with --dispersion)')
+    parser.add_argument('--seed', type=int, default=0, help='dispersion seed (with --dispersion)')
     ns = parser.parse_args(argv)
     try:
         elevations = [float(e) for e in ns.elevation.split(',') if e.strip()]
@@ -261,6 +290,23 @@ def compare_main(argv: Sequence[str] | None = None) -> int:
                     }
                 )
             _range_figure(ns.output, results)
+            disp_rows = []
+            if ns.dispersion:
+                from srm_flight.dispersion import MAX_SAMPLES
+                from srm_flight.dispersion_cli import compare_dispersion
+                from srm_flight.errors import DispersionError
+
+                if not 1 <= ns.n <= MAX_SAMPLES:
+                    raise DispersionError(f'--n {ns.n} outside [1, {MAX_SAMPLES}]')
+                disp_rows = compare_dispersion(
+                    ns.nominal,
+                    ns.perturbed,
+                    elevations,
+                    rocket_name=ns.rocket,
+                    n=ns.n,
+                    seed=ns.seed,
+                    out=ns.output,
+                )
         except FlightError as exc:
             _report_warnings(caught, 'srm fly compare')
             print(f'srm fly compare: {exc}', file=sys.stderr)
@@ -270,9 +316,14 @@ def compare_main(argv: Sequence[str] | None = None) -> int:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
+    if disp_rows:
+        with open(ns.output / 'dispersion_summary.csv', 'w', newline='') as fh:
+            w = csv.DictWriter(fh, fieldnames=list(disp_rows[0]))
+            w.writeheader()
+            w.writerows(disp_rows)
     if ns.json:
         json.dump(
-            {'nominal': ns.nominal, 'perturbed': ns.perturbed, 'rows': rows},
+            {'nominal': ns.nominal, 'perturbed': ns.perturbed, 'rows': rows, 'dispersion': disp_rows},
             sys.stdout,
             default=lambda o: None,
         )
@@ -287,7 +338,17 @@ def compare_main(argv: Sequence[str] | None = None) -> int:
             f'{r["elevation_deg"]:>7g} {r["label"] + " [" + r["unit"] + "]":<18} {r["nominal"]:>12.5g} '
             f'{r["perturbed"]:>12.5g} {r["difference"]:>12.4g} {100 * r["relative"]:>7.2f}%'
         )
+    if disp_rows:
+        print(f'\ndispersion (n = {ns.n}, seed {ns.seed}, same draws for both firings)')
+        print(f'{"theta0":>7} {"quantity":<28} {"nominal":>12} {"perturbed":>12} {"difference":>12}')
+        for r in disp_rows:
+            print(
+                f'{r["elevation_deg"]:>7g} {r["label"]:<28} {r["nominal"]:>12.5g} {r["perturbed"]:>12.5g} '
+                f'{r["difference"]:>12.4g}'
+            )
     print(f'\nwritten: {ns.output}/summary.csv, trajectory_*.csv, fig23-26 *.png')
+    if disp_rows:
+        print(f'         {ns.output}/dispersion_summary.csv, dispersion_compare_*deg.png')
     return 0
 
 

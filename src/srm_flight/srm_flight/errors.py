@@ -9,6 +9,7 @@ __all__ = [
     'AeroTableError',
     'AeroTableWarning',
     'AtmosphereError',
+    'DispersionError',
     'FlightError',
     'FlightInputError',
     'MassDataWarning',
@@ -41,6 +42,10 @@ class ThrustDataError(FlightError):
 
 class FlightInputError(FlightError):
     """A flight input out of range (elevation outside (0, 90) deg, ...)."""
+
+
+class DispersionError(FlightError):
+    """A dispersion input is invalid (negative sigma, unknown input, n out of range, ...)."""
 
 
 class AeroTableWarning(UserWarning):

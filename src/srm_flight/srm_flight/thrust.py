@@ -51,6 +51,7 @@ __all__ = [
     'synthetic_thrust',
 ]
 
+
 @dataclass(frozen=True, slots=True)
 class ThrustCurve:
     """Thrust history of one firing, from ignition.

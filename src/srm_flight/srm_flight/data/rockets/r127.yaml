@@ -39,8 +39,67 @@ motor:
   # body axis, rad, and its lateral offset from the axis at the nozzle exit, m. Positive
   # values point the jet force to the +alpha side (nose-down moment). illustrative
   # (typical manufacturing tolerances of 1 mrad and 0.5 mm).
+  # The deterministic flight (srm fly) uses these values as a fixed worst case; the
+  # dispersion below centres the misalignment on the axis, its sign being unknown.
   misalignment_angle: 0.001
   misalignment_offset: 0.0005
+dispersion:
+  # Default input distributions of `srm fly dispersion` (Monte Carlo) and of the
+  # one-at-a-time sensitivities (each input at mean -/+ 1 sigma). ALL illustrative:
+  # typical orders of magnitude for an unguided artillery rocket, not measured for this
+  # one; edit freely. Each entry: dist normal (mean, sigma) or uniform (mean, half_width,
+  # 1-sigma = half_width / sqrt 3); mean 'nominal' = the deterministic flight's value
+  # (rocket file or command line), 'measured' = the firing's grain temperature.
+  misalignment_angle:    # rad, pitch-plane component (both signs): assembly tolerance of
+    dist: normal         # nozzle and case, the 1 mrad of motor.misalignment_angle as sigma
+    mean: 0.0
+    sigma: 0.001
+  misalignment_offset:   # m, lateral offset of the thrust line at the nozzle exit
+    dist: normal
+    mean: 0.0
+    sigma: 0.0005
+  structure_mass:        # kg (pitch inertia scaled with it): weighing/assembly spread, 0.5 %
+    dist: normal
+    mean: nominal
+    sigma: 0.2
+  drag_factor:           # multiplier of C_x: uncertainty of the semi-empirical
+    dist: normal         # (Barrowman/DATCOM-style) drag estimate, ~10 % at 2 sigma
+    mean: 1.0
+    sigma: 0.05
+  elevation_deg:         # deg: laying error of the launcher (~2 mil)
+    dist: normal
+    mean: nominal
+    sigma: 0.1
+  tipoff:                # rad/s, pitch rate given at rail exit (positive nose-up)
+    dist: normal
+    mean: 0.0
+    sigma: 0.02
+  wind_surface:          # m/s at the reference height, along the firing plane (+ tail wind)
+    dist: normal
+    mean: 0.0
+    sigma: 3.0
+  wind_profile:          # mean wind w(y) = w_s (max(y, 1 m) / y_ref)^exponent up to top
+    kind: power          # (or kind: table with altitude_m: [...] and factor: [...])
+    exponent: 0.143      # 1/7 (Hellmann exponent of neutral air over open terrain)
+    reference_height: 10.0   # m (anemometer height, WMO standard)
+    top: 1000.0          # m, factor constant above (top of the boundary layer)
+  gust:                  # frozen gusts sum_k A_k cos(2 pi y / L_k + phi_k), rms sigma
+    sigma: 1.0           # m/s rms (A_k ~ N(0, sigma sqrt(2/K)), phi_k uniform)
+    wavelengths: [150.0, 400.0, 1200.0]   # m
+  grain_temperature:     # K around the measured firing's T_i: conditioning band; thrust
+    dist: uniform        # rescaled through srm_stand.ballistics (sigma_p law)
+    mean: measured
+    half_width: 5.0
+  thrust_calibration:    # multiplier of the measured thrust: load-cell and DAQ calibration
+    dist: normal         # (ISO 376 class 1 cell ~0.2 %, with the chain ~0.5 %)
+    mean: 1.0
+    sigma: 0.005
+  thrust_noise:          # white noise added to every thrust sample, N; 'measured': the
+    sigma: measured      # record's own noise (MAD of its second difference / sqrt 6)
+    scale: 1.0
+  # |alpha| beyond this, deg, counts the flight as unstable (over-limit incidence: the
+  # aerodynamic tables end at 20 deg)
+  unstable_alpha_deg: 20.0
 aero:
   # Illustrative Barrowman/DATCOM-style estimates for a finned 127 mm rocket, NOT the
   # paper's Figs. 20-22 (not in its text). Built as
