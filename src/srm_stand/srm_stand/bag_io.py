@@ -422,7 +422,7 @@ def iter_raw(reader: Any, topics: Iterable[str], *, start_ns: int | None = None,
         conns = [c for c in storage.connections if c.topic in wanted]
         if not conns:
             continue
-        if hasattr(storage, 'chunks') and hasattr(storage, 'path'):
+        if getattr(storage, 'chunks', None) and hasattr(storage, 'path'):   # chunked MCAP: checked
             streams.append(checked_messages(storage, conns, start_ns, stop_ns, bag=bag, origin_ns=origin,
                                             on_damage=on_damage))
         else:

@@ -683,8 +683,10 @@ class BagVerification:
             unchecked = sum(f.chunks_without_crc for f in self.files)
             if unchecked:
                 extra = f' (structure only for {unchecked} chunk(s) without CRC)'
-            lines = [f'{self.bag}: OK — {total} messages, {size} bytes, every CRC and record checked'
-                     f'{extra}']
+            how = 'every CRC and record checked'
+            if self.files and all(f.file.endswith('.db3') for f in self.files):
+                how = 'SQLite integrity check passed, every message decoded (SQLite3 has no checksums)'
+            lines = [f'{self.bag}: OK — {total} messages, {size} bytes, {how}{extra}']
         else:
             lines = [f'{self.bag}: DAMAGED — {len(self.spans)} damaged range(s); {total} messages intact']
             lines += [f'  {s.describe(self.origin_ns)}' for s in self.spans]
@@ -830,6 +832,9 @@ def verify_mcap_file(path: Path, *, decode: bool = True) -> FileVerification:
                 data_end = pos
                 (stored,) = _U32.unpack_from(mm, pos + 9) if length >= 4 else (0,)
                 crc_to(pos)
+                if not stored and res.chunks == 0:
+                    res.notes.append('no CRC in this file (unchunked, no data-section CRC): records and '
+                                     'messages checked, their bytes cannot be proven unchanged')
                 if stored and not pending and dcrc[1] == pos and dcrc[0] != stored:
                     damage(8, pos, 'data-section CRC mismatch outside the chunks (index or metadata records)')
                 pos = end
@@ -1429,86 +1434,67 @@ def salvage_file(path: Path, rosbag2_metadata: dict[str, Any], *, backup: bool =
     report.spans = list(check.spans)
     schemas: dict[int, _SchemaRec] = {}
     channels: dict[int, _ChannelRec] = {}
-    kept: list[tuple[int, int, int, int, bytes]] = []   # (channel, seq, log, publish, data)
-    compression = 'none'
     seen: set[tuple[int, int, int, int]] = set()
-    lost_bytes = 0
-    with _Mapped(path) as mm:
-        size = len(mm)
-        _summary_records(mm, size, schemas, channels)
-        pos = 8                              # top-level schemas/channels: walk until the first anomaly
-        while pos + 9 <= size:
-            op, length = _REC_HEAD.unpack_from(mm, pos)
-            end = pos + 9 + length
-            if end > size or not OP_HEADER <= op <= OP_DATA_END or op in (OP_DATA_END, OP_FOOTER):
-                break
-            if op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
-                found, whole = _salvage_records(mm[pos:end], complete=True)
-                if whole:
-                    _take(mm[pos:end], found, schemas, channels, kept)
-            pos = end
-        # Every chunk, wherever it is: a candidate header that parses and whose records match
-        # its CRC is intact; an accepted chunk is skipped whole, so only the bytes between
-        # chunks (indexes, damage) are searched.
-        pos, cut_at = 8, None
-        while pos < size:
-            m = _CHUNK_PATTERN.search(mm, pos)
-            if m is None:
-                break
-            cand = m.start()
-            try:
-                head = _chunk_head(mm, cand, size)
-                recs, checked = _load_chunk(mm, head)
-                found, whole = _salvage_records(recs, complete=True)
-                if not whole:
-                    raise _BadRecordError('malformed records')
-            except _BadRecordError as exc:
-                if exc.truncated and head_ok(mm, cand, size):
-                    cut_at = cand            # a chunk cut by the end of the file (if nothing follows)
-                pos = cand + 1
-                continue
-            except struct.error:
-                pos = cand + 1
-                continue
-            key = (head.start_ns, head.end_ns, head.crc, head.usize)
-            if not (checked and key in seen):   # a duplicated copy of a chunk is kept once
-                seen.add(key)
-                compression = head.compression or 'none'
-                _take(recs, found, schemas, channels, kept)
-                cut_at = None
-            pos = head.end
-        if cut_at is not None:               # the cut: keep the whole messages that precede it
-            recs = _partial_records(mm, cut_at, size)
-            found, _ = _salvage_records(recs, complete=False)
-            _take(recs, found, schemas, channels, kept)
-            compression = _compression_of(mm, cut_at) or compression
-    lost_bytes = sum(max(0, sp.end_offset - sp.offset) for sp in check.spans)
-    report.dropped_bytes = lost_bytes
     tmp = path.with_name(path.name + '.recovering')
     tmp.unlink(missing_ok=True)
     sink = _Sink(tmp, lock=False)
     try:
-        writer = Writer(sink, chunk_size=1 << 20, enable_crcs=True, enable_data_crcs=True,
-                        compression=CompressionType.ZSTD if compression == 'zstd' else CompressionType.NONE)
-        writer.start(profile='ros2', library='srm_stand.integrity (recovered)')
-        schema_map: dict[int, int] = {}
-        channel_map: dict[int, int] = {}
-        for cid, ch in sorted(channels.items()):
-            sc = schemas.get(ch.schema_id)
-            if sc is not None and ch.schema_id not in schema_map:
-                schema_map[ch.schema_id] = writer.register_schema(sc.name, sc.encoding, sc.data)
-            channel_map[cid] = writer.register_channel(ch.topic, ch.encoding, schema_map.get(ch.schema_id, 0),
-                                                       ch.metadata)
-        kept.sort(key=lambda m: m[2])
-        for cid, seq, log, pub, data in kept:
-            if cid not in channel_map:
-                report.lost['(channel record lost)'] = report.lost.get('(channel record lost)', 0) + 1
-                continue
-            writer.add_message(channel_map[cid], log, data, pub, seq)
-            topic = channels[cid].topic
-            report.kept[topic] = report.kept.get(topic, 0) + 1
-        if kept:
-            report.kept_span = (kept[0][2], kept[-1][2])
+        with _Mapped(path) as mm:
+            size = len(mm)
+            first = _CHUNK_PATTERN.search(mm, 8) if size > 8 else None
+            compression = (_compression_of(mm, first.start()) if first else None) or 'none'
+            kind = CompressionType.ZSTD if compression == 'zstd' else CompressionType.NONE
+            writer = Writer(sink, chunk_size=1 << 20, enable_crcs=True, enable_data_crcs=True,
+                            compression=kind)
+            writer.start(profile='ros2', library='srm_stand.integrity (recovered)')
+            kept = _Out(writer, schemas, channels, report)      # messages go straight to the new file
+            _summary_records(mm, size, schemas, channels)
+            pos = 8                          # top-level schemas/channels: walk until the first anomaly
+            while pos + 9 <= size:
+                op, length = _REC_HEAD.unpack_from(mm, pos)
+                end = pos + 9 + length
+                if end > size or not OP_HEADER <= op <= OP_DATA_END or op in (OP_DATA_END, OP_FOOTER):
+                    break
+                if op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
+                    found, whole = _salvage_records(mm[pos:end], complete=True)
+                    if whole:
+                        _take(mm[pos:end], found, schemas, channels, kept)
+                pos = end
+            # Every chunk, wherever it is: a candidate header that parses and whose records match
+            # its CRC is intact; an accepted chunk is skipped whole, so only the bytes between
+            # chunks (indexes, damage) are searched.
+            pos, cut_at = 8, None
+            while pos < size:
+                m = _CHUNK_PATTERN.search(mm, pos)
+                if m is None:
+                    break
+                cand = m.start()
+                try:
+                    head = _chunk_head(mm, cand, size)
+                    recs, checked = _load_chunk(mm, head)
+                    found, whole = _salvage_records(recs, complete=True)
+                    if not whole:
+                        raise _BadRecordError('malformed records')
+                except _BadRecordError as exc:
+                    if exc.truncated and head_ok(mm, cand, size):
+                        cut_at = cand            # a chunk cut by the end of the file (if nothing follows)
+                    pos = cand + 1
+                    continue
+                except struct.error:
+                    pos = cand + 1
+                    continue
+                key = (head.start_ns, head.end_ns, head.crc, head.usize)
+                if not (checked and key in seen):   # a duplicated copy of a chunk is kept once
+                    seen.add(key)
+                    _take(recs, found, schemas, channels, kept)
+                    cut_at = None
+                pos = head.end
+            if cut_at is not None:               # the cut: keep the whole messages that precede it
+                recs = _partial_records(mm, cut_at, size)
+                found, _ = _salvage_records(recs, complete=False)
+                _take(recs, found, schemas, channels, kept)
+        kept.finish()
+        report.dropped_bytes = sum(max(0, sp.end_offset - sp.offset) for sp in check.spans)
         writer.add_metadata('rosbag2', {'serialized_metadata': _dump_yaml(rosbag2_metadata).strip()})
         writer.finish()
         sink.fsync()
@@ -1532,6 +1518,45 @@ def salvage_file(path: Path, rosbag2_metadata: dict[str, Any], *, backup: bool =
     return report
 
 
+class _Out:
+    """Salvaged messages straight into the new file (flat memory); channels registered on use."""
+
+    def __init__(self, writer: Any, schemas: dict[int, _SchemaRec], channels: dict[int, _ChannelRec],
+                 report: FileSalvage) -> None:
+        self.writer, self.schemas, self.channels, self.report = writer, schemas, channels, report
+        self.schema_map: dict[int, int] = {}
+        self.channel_map: dict[int, int] = {}
+        self.pending: list[tuple[int, int, int, int, bytes]] = []
+
+    def append(self, m: tuple[int, int, int, int, bytes]) -> None:
+        cid = m[0]
+        if cid not in self.channel_map:
+            ch = self.channels.get(cid)
+            if ch is None:
+                self.pending.append(m)       # its channel record may come later (summary)
+                return
+            sc = self.schemas.get(ch.schema_id)
+            if sc is not None and ch.schema_id not in self.schema_map:
+                self.schema_map[ch.schema_id] = self.writer.register_schema(sc.name, sc.encoding, sc.data)
+            self.channel_map[cid] = self.writer.register_channel(
+                ch.topic, ch.encoding, self.schema_map.get(ch.schema_id, 0), ch.metadata)
+        _, seq, log, pub, data = m
+        self.writer.add_message(self.channel_map[cid], log, data, pub, seq)
+        topic = self.channels[cid].topic
+        self.report.kept[topic] = self.report.kept.get(topic, 0) + 1
+        span = self.report.kept_span
+        self.report.kept_span = (log, log) if span is None else (min(span[0], log), max(span[1], log))
+
+    def finish(self) -> None:
+        pending, self.pending = self.pending, []
+        for m in pending:
+            if m[0] in self.channels:
+                self.append(m)
+            else:
+                lost = self.report.lost
+                lost['(channel record lost)'] = lost.get('(channel record lost)', 0) + 1
+
+
 def _compression_of(mm: Any, pos: int) -> str | None:
     try:
         (clen,) = _U32.unpack_from(mm, pos + 9 + 28)
@@ -1542,7 +1567,7 @@ def _compression_of(mm: Any, pos: int) -> str | None:
 
 
 def _take(records: Any, found: Sequence[tuple[int, int, int]], schemas: dict[int, _SchemaRec],
-          channels: dict[int, _ChannelRec], kept: list[tuple[int, int, int, int, bytes]]) -> None:
+          channels: dict[int, _ChannelRec], kept: Any) -> None:
     for op, a, b in found:
         try:
             if op == OP_SCHEMA:
