@@ -103,7 +103,7 @@ def test_params_file_errors(tmp_path):
     bad.write_text('foo: {bar: 1}\n')
     with pytest.raises(Exception, match=r'p.yaml: no analysis_node.ros__parameters section'):
         load_params_file(bad)
-    assert load_params_file(CONFIG)['hop'] == 1024
+    assert load_params_file(CONFIG)['hop_duration'] == 0.0512
 
 
 def _shipped(name):

@@ -3,10 +3,16 @@
 # reads the same file with --params-file. Defaults and rationale: docs/analysis.md.
 analysis_node:
   ros__parameters:
-    # STFT window length, samples (4096 = 4.9 Hz bins at 20 kHz)
-    window_length: 4096
-    # STFT hop, samples; one status per hop
-    hop: 1024
+    # STFT window, s (0.2048 s = 4.88 Hz bins at any sample rate)
+    window_duration: 0.2048
+    # STFT hop, s; one status per hop
+    hop_duration: 0.0512
+    # STFT bin spacing, Hz (> 0: window = 1 / this; 0: window_duration)
+    frequency_resolution: 0.0
+    # STFT window, samples: > 0 overrides window_duration (0: the duration)
+    window_length: 0
+    # STFT hop, samples: > 0 overrides hop_duration (0: the duration)
+    hop: 0
     # scipy.signal window name (periodic)
     window: 'hann'
     # per-frame detrend before windowing: 'none', 'constant' or 'linear'
@@ -43,6 +49,12 @@ analysis_node:
     mode_tolerance: 15.0
     # first_index going back by more than this (s) starts a new record
     reset_backjump: 1.0
+    # an oscillation within this fraction of f_1 of f_k is axial mode k
+    axial_tolerance: 0.15
+    # samples kept to refine an event at its close (edges, rates), s
+    event_history: 6.0
+    # relative half-bandwidth isolating an event oscillation (envelope)
+    edge_bandwidth: 0.6
     # amplitude ratio p2p/mean entering PERTURBED
     perturbed_threshold: 0.02
     # amplitude ratio p2p/mean entering UNSTABLE
@@ -57,8 +69,8 @@ analysis_node:
     dc_shift_threshold: 0.1
     # detection armed only above this mean pressure, Pa
     min_mean_pressure: 1000000.0
-    # detection armed only below this |dp_mean/dt| / p_mean, 1/s
-    max_relative_slope: 4.0
+    # detection disarmed if a short (<= 20 ms) average in the frame is below (1 - max_drop) x mean
+    max_drop: 0.3
     # quasi-steady time before detection is armed, s
     settle_time: 0.1
     # motor data file (name or path); empty = from /stand/firing

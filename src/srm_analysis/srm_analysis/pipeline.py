@@ -347,6 +347,8 @@ class Status:
     sample_rate: float
     bin_spacing: float
     psd: np.ndarray | None = None
+    window_length: int = 0  # samples of this sensor's frames (window_duration at its rate)
+    hop: int = 0
 
     @property
     def level_name(self) -> str:
@@ -873,7 +875,9 @@ class _Sensor:
                 )
             ):
                 result.statuses.append(
-                    Status(sid, fc + j, *row, fs, bin_spacing, psd[j].copy() if keep_psd else None)
+                    Status(
+                        sid, fc + j, *row, fs, bin_spacing, psd[j].copy() if keep_psd else None, n, cfg.hop
+                    )
                 )
         pk = float(peak.max())
         if not pk <= self.max_pressure:

@@ -40,3 +40,20 @@ uint32 frames
 # Why it closed: "level" (back to STABLE), "transient" (tail-off), "end_of_data", "shutdown",
 # "new_record".
 string close_reason
+
+# Refined when the event closes (srm_analysis.envelope): start/end above are the times the
+# envelope of the event's own oscillation crosses edge_threshold (p2p/mean; 0.02 PERTURBED,
+# 0.05 UNSTABLE) when edge_method is "envelope", else the frame-based times ("frames");
+# detect_start/detect_end: the frame-based times, s. Growth and decay rates of the envelope,
+# 1/s (NaN: not measurable); limit-cycle peak-to-peak / mean; frequency drift, Hz/s. What
+# the oscillation is: "axial" (mode nearest_mode), "bulk" (non-acoustic bulk / L*
+# oscillation below the first axial mode), "unidentified" or "unknown" (no predicted modes).
+string edge_method
+float64 edge_threshold
+float64 detect_start
+float64 detect_end
+float64 growth_rate
+float64 decay_rate
+float64 limit_amplitude_ratio
+float64 frequency_drift
+string mode_kind
