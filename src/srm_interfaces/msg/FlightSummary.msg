@@ -46,3 +46,34 @@ uint8 STATUS_COMPLETE = 0
 uint8 STATUS_INCOMPLETE = 1
 uint8 status
 string status_reason
+
+# Initial critical period (issue 13, paper's conclusions): from rail exit until the
+# incidence response to a unit tip-off disturbance has decayed to 1/e of its peak, s;
+# the first full pitching-oscillation period of that response, s (NaN: not computed);
+# burn_exceeds_critical_period: burnout - rail exit > critical_period (the paper's
+# recommendation for the motor designer).
+float64 critical_period
+float64 pitch_period
+bool burn_exceeds_critical_period
+# Thrust misalignment flown, rad and m (positive: thrust line turned to the +alpha side,
+# nose-down pitching moment in the firing plane).
+float64 misalignment_angle
+float64 misalignment_offset
+
+# Dispersion around the measured thrust (srm_flight.dispersion, rocket file's
+# distributions), computed after burnout: the summary is published first without it
+# (has_dispersion false) and again with it. Impact range mean and sigma, m; the central
+# interval holding dispersion_confidence of the impacts along the firing plane, m;
+# fractions of the samples unstable (|alpha| over the limit) and not completed.
+bool has_dispersion
+uint32 dispersion_samples
+float64 dispersion_confidence
+float64 range_mean
+float64 range_sigma
+float64 safety_range_low
+float64 safety_range_high
+float64 apogee_mean
+float64 apogee_sigma
+float64 max_alpha_q99865
+float64 fraction_unstable
+float64 fraction_not_completed
