@@ -154,3 +154,45 @@ def test_real_rosbag2_bags_of_other_data_are_listed():
         row = summarise_firing(EXTERNAL / name, elevations=())
         assert row['status'] == 'empty', row
         assert 'no srm_interfaces/msg/SampleBlock' in row['reason']
+
+
+def _bag_with_extra(path: Path, channel: Channel, topic: str, msgtype: str, payload: bytes) -> Path:
+    """A pressure channel plus one message of ``msgtype`` whose bytes do not decode (CRCs good)."""
+    from srm_stand.bag_io import (
+        PRESSURE_BLOCK_TOPIC,
+        SAMPLE_BLOCK_TYPE,
+        block_to_msg,
+        split_blocks,
+        typestore,
+    )
+    from srm_stand.recorder import BagRecorder
+
+    ts = typestore()
+    with BagRecorder(path, compression='none', file_name=f'{path.name}.mcap') as rec:
+        pid = rec.add_topic(PRESSURE_BLOCK_TOPIC, SAMPLE_BLOCK_TYPE)
+        xid = rec.add_topic(topic, msgtype)
+        for b in split_blocks(channel, 200):
+            rec.write(pid, b.available_ns, ts.serialize_cdr(block_to_msg(b), SAMPLE_BLOCK_TYPE))
+        rec.write(xid, channel.t0_ns + 10**9, payload)
+    return path
+
+
+def test_other_topics_that_do_not_decode_leave_the_firing_usable(firings: dict[str, Path], tmp_path: Path):
+    p = read_channels(firings['sprm01_dbp01_288K_r00'])['p_head']
+    junk = b'\x00\x01\x00\x00' + b'\xff' * 7  # CDR header, then too few bytes for the message
+    other = _bag_with_extra(
+        tmp_path / 'other', p, '/analysis/events', 'srm_interfaces/msg/InstabilityEvent', junk
+    )
+    row = summarise_firing(other, elevations=())
+    assert row['status'] == 'ok' and row['verify'] == 'partial'
+    assert (
+        'other topics damaged' in row['verify_detail']
+        and 'InstabilityEvent does not decode' in row['verify_detail']
+    )
+    assert math.isfinite(row['plateau_pressure'])
+    # a SampleBlock that does not decode is the firing's own data: damaged
+    bad = _bag_with_extra(
+        tmp_path / 'bad', p, '/stand/pressure/block', 'srm_interfaces/msg/SampleBlock', junk
+    )
+    row = summarise_firing(bad, elevations=())
+    assert row['status'] == 'damaged' and 'SampleBlock' in row['reason']

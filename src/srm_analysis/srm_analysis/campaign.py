@@ -428,7 +428,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CampaignError as exc:
         print(f'srm campaign: {exc}', file=sys.stderr)
         return EXIT_FATAL
-    bad = [r for r in rows if r['status'] != STATUS_OK or r.get('verify') not in ('ok', '')]
+    bad = [r for r in rows if r['status'] != STATUS_OK or r.get('verify') not in ('ok', 'partial', '')]
     for r in bad:
         why = r['reason'] or r.get('verify_detail', '')
         print(f'srm campaign: {r["bag"]}: {r["status"] if r["status"] != STATUS_OK else r["verify"]}: {why}',

@@ -100,9 +100,11 @@ def _f(v: Any) -> float:
 def verify_bag(path: str | Path) -> dict[str, Any]:
     """Integrity of a bag: ``{'verify', 'verify_detail', 'verify_method', 'channels', 'firing'}``.
 
-    ``verify``: ``'ok'``, ``'gaps'`` (index gaps: samples missing), ``'damaged'`` (cannot be
-    read to the end, or not found) or ``'empty'`` (no SampleBlock on the sample topics: an
-    empty recording or a bag of other data). The channels (``bag_io.Channel`` by
+    ``verify``: ``'ok'``, ``'gaps'`` (index gaps: samples missing), ``'partial'`` (every
+    chunk CRC, SampleBlock and FiringInfo checks out, but messages of other topics do not
+    decode: the firing is analysed, the detail says which), ``'damaged'`` (cannot be read
+    to the end, a CRC or a SampleBlock fails, or not found) or ``'empty'`` (no SampleBlock
+    on the sample topics: an empty recording or a bag of other data). The channels (``bag_io.Channel`` by
     sensor id) and the FiringInfo are returned so the analysis reads the bag once.
     """
     from srm_stand.bag_io import SAMPLE_BLOCK_TYPE, read_channels, read_firing_info
@@ -126,12 +128,20 @@ def verify_bag(path: str | Path) -> dict[str, Any]:
             return out
         if not check.ok:
             spans = check.spans
-            out['verify'] = 'damaged'
-            out['verify_detail'] = (
+            text = (
                 f'{path}: DAMAGED, {len(spans)} damaged range(s): {spans[0].describe(check.origin_ns)}'
                 + (' ...' if len(spans) > 1 else '')
             )
-            return out
+            if all(_other_topic_decode(sp.reason) for sp in spans):
+                # every chunk CRC and every SampleBlock / FiringInfo checked out: the firing's data
+                # are intact, only messages of other topics (e.g. /analysis/* of another
+                # message version) do not decode
+                out['verify'] = 'partial'
+                out['verify_detail'] = text.replace('DAMAGED', 'other topics damaged', 1)
+            else:
+                out['verify'] = 'damaged'
+                out['verify_detail'] = text
+                return out
     try:
         out['channels'] = read_channels(path)
     except BagError as exc:
@@ -154,10 +164,17 @@ def verify_bag(path: str | Path) -> dict[str, Any]:
     if missing:
         out['verify'] = 'gaps'
         out['verify_detail'] = '; '.join(f'{sid}: {m} sample(s) missing' for sid, m in missing.items())
-    else:
+    elif out.get('verify') != 'partial':
         out['verify'] = 'ok'
         out['verify_detail'] = ''
     return out
+
+
+def _other_topic_decode(reason: str) -> bool:
+    """A damaged span that is only a message of another type than the firing's failing to decode."""
+    from srm_stand.bag_io import FIRING_INFO_TYPE, SAMPLE_BLOCK_TYPE
+
+    return ' does not decode' in reason and SAMPLE_BLOCK_TYPE not in reason and FIRING_INFO_TYPE not in reason
 
 
 def firing_kn(firing: Any) -> float:

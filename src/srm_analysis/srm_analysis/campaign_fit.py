@@ -140,7 +140,7 @@ def usable_for_fit(row: dict[str, Any]) -> str:
     """Why a campaign row cannot enter the sensitivity fit ('' if it can)."""
     if row.get('status') != 'ok':
         return f'{row.get("status")}: {row.get("reason", "")}'
-    if row.get('verify') not in ('ok', ''):
+    if row.get('verify') not in ('ok', 'partial', ''):
         return f'verification: {row.get("verify")} ({row.get("verify_detail", "")})'
     if not row.get('motor') or not row.get('propellant'):
         return 'motor or propellant unknown (no /stand/firing)'

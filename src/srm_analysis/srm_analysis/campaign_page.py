@@ -378,7 +378,7 @@ def _firing_table(rows: list[dict[str, Any]]) -> str:
             html.escape(events_text(r.get('events', [])) or ('-' if ok else r.get('reason', ''))),
             *(_scaled(r.get(k), 1e-3, '.3f') for k in elevs),
         ]
-        cls = '' if ok and r.get('verify') in ('ok', '') else ' class="bad"'
+        cls = '' if ok and r.get('verify') in ('ok', 'partial', '') else ' class="bad"'
         body += f'<tr{cls}>' + ''.join(f'<td>{c}</td>' for c in cells) + '</tr>'
     return f'<table id="firings">{head}{body}</table>'
 
