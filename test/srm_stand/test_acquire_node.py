@@ -223,7 +223,7 @@ def test_triggered_session_three_bags_reports_and_a_counted_gap(tmp_path: Path) 
         rc = acq.proc.wait(timeout=180)
     finally:
         rc = acq.stop()
-    assert rc == 3, acq.text  # samples were lost: the exit code says the session is incomplete
+    assert rc == 4, acq.text  # samples were lost: the exit code says the session is incomplete
     assert 'gap: p_head record 0: 200 samples missing at index 60000 (lost frames, 1 frame(s))' in acq.text
     summaries = sorted(out.glob('*_T42.json'))
     assert len(summaries) == 3

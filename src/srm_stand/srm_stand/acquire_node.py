@@ -36,9 +36,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.duration import Duration
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import FluidPressure
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from srm_interfaces.msg import FiringInfo, SampleBlock
@@ -49,6 +51,7 @@ from srm_stand.daq.acquisition import Acquisition
 from srm_stand.daq.session import Gap, Notice, RecordStart, block_topic
 from srm_stand.daq.trigger import FiringResult, TriggeredRecorder, parse_trigger
 from srm_stand.errors import SrmStandError
+from srm_stand.graph_check import barrier_missing, parse_report
 from srm_stand.replay import Decimator
 from srm_stand.replay_node import stamp
 
@@ -58,7 +61,7 @@ NODE_NAME = 'acquire_node'
 SERVICE_PREFIX = '/stand/acquire'
 DEFAULT_SOURCE = 'tcp://127.0.0.1:7600'
 #: exit code when samples were lost (gaps, ring-buffer overflow): the record is not complete
-EXIT_INCOMPLETE = 3
+EXIT_INCOMPLETE = 4
 
 # name: (default, description, range or None)
 PARAMETERS: dict[str, tuple[Any, str, tuple[float, float] | None]] = {
@@ -110,6 +113,27 @@ PARAMETERS: dict[str, tuple[Any, str, tuple[float, float] | None]] = {
         (0, 100000),
     ),
     'diagnostics_rate': (1.0, 'Rate of the acquisition status on /diagnostics, Hz.', (0.01, 100.0)),
+    'graph_wait_nodes': (
+        [],
+        'Start-up barrier (srm run): nodes whose readiness reports must say that all their endpoints are '
+        'matched before the source is opened (srm_stand.graph_check, as the replay).',
+        None,
+    ),
+    'graph_recorder': (
+        '',
+        "Start-up barrier: the recorder node, subscribed to every published topic ('' = none).",
+        None,
+    ),
+    'graph_wait_extra': (
+        [],
+        "Start-up barrier: 'topic=N' each, N subscribers outside the graph as well.",
+        None,
+    ),
+    'graph_timeout': (
+        30.0,
+        'Start-up barrier: fail (one line naming what is missing) after this, s.',
+        (0.1, 86400.0),
+    ),
     'wait_for_subscribers': (
         0,
         'Start the source only when the pressure block topic has this many subscribers '
@@ -122,8 +146,12 @@ PARAMETERS: dict[str, tuple[Any, str, tuple[float, float] | None]] = {
         'Exit when the first session ends (BYE or timeout): tests, benchmarks.',
         None,
     ),
-    'timing_file': ('', 'Write (sensor, first_index, publish time ns) of every block here at exit (.npz): '
-                    'benchmarks measure block-to-verdict latency from it.', None),
+    'timing_file': (
+        '',
+        'Write (sensor, first_index, publish time ns) of every block here at exit (.npz): '
+        'benchmarks measure block-to-verdict latency from it.',
+        None,
+    ),
     'stats_file': ('', 'Write the acquisition counters as JSON here at exit.', None),
 }
 
@@ -181,7 +209,9 @@ class _Publishers:
                 break
             self.node.get_logger().warning(
                 f'{pub.topic_name}: a subscriber has not acknowledged for {time.monotonic() - t0:.0f} s; '
-                'the sender is held back', throttle_duration_sec=10)
+                'the sender is held back',
+                throttle_duration_sec=10,
+            )
         self.ack_waits += 1
 
     # -- Sink ------------------------------------------------------------------------------
@@ -296,10 +326,14 @@ class AcquireNode(GraphNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._declare()
-        self.params = p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.params = p = {name: self._value(name) for name in PARAMETERS}
+        self._reports: dict[str, dict[str, Any]] = {}
+        self.create_subscription(
+            String, topics.READY.name, self._on_ready, qos_profile(topics.READY, depth=100)
+        )
         self.pubs = _Publishers(self)
         recorder = None
-        self._reports: list[subprocess.Popen[bytes]] = []
+        self._report_procs: list[subprocess.Popen[bytes]] = []
         if p['trigger'] or p['output']:
             if not p['output']:
                 raise SrmStandError(
@@ -347,7 +381,54 @@ class AcquireNode(GraphNode):
                 ]
             elif rng is not None and isinstance(default, int) and not isinstance(default, bool):
                 kw['integer_range'] = [IntegerRange(from_value=int(rng[0]), to_value=int(rng[1]), step=1)]
-            self.declare_parameter(name, default, ParameterDescriptor(**kw))
+            if isinstance(default, list):  # an empty string array is declared by type
+                self.declare_parameter(name, Parameter.Type.STRING_ARRAY, ParameterDescriptor(**kw))
+            else:
+                self.declare_parameter(name, default, ParameterDescriptor(**kw))
+
+    def _value(self, name: str) -> Any:
+        try:
+            value = self.get_parameter(name).value
+        except ParameterUninitializedException:  # string arrays declared without a value
+            return []
+        return [v for v in value if v] if isinstance(PARAMETERS[name][0], list) else value
+
+    def _on_ready(self, msg: Any) -> None:
+        try:
+            report = parse_report(msg.data)
+        except ValueError:
+            return
+        self._reports[report['node']] = report
+
+    def _wait_for_graph(self) -> bool:
+        """The replay's start-up barrier (srm_stand.graph_check); True to start, False if stopped."""
+        nodes = self.params['graph_wait_nodes']
+        extra: dict[str, int] = {}
+        for item in self.params['graph_wait_extra']:
+            topic, _, n = item.partition('=')
+            try:
+                extra[self.resolve_topic_name(topic)] = int(n or 1)
+            except ValueError:
+                raise SrmStandError(f"parameter 'graph_wait_extra': {item!r} is not 'topic=N'") from None
+        timeout = float(self.params['graph_timeout'])
+        t0 = time.monotonic()
+        self.get_logger().info(f'start-up barrier: waiting for {", ".join(nodes)} and every matched endpoint')
+        while not self.stop_requested:
+            reports = dict(self._reports)
+            reports[self.get_name()] = self.readiness()
+            missing = barrier_missing(reports, nodes, recorder=self.params['graph_recorder'], extra=extra)
+            if not missing:
+                self.get_logger().info(f'start-up barrier passed in {time.monotonic() - t0:.2f} s')
+                return True
+            if time.monotonic() - t0 > timeout:
+                self.get_logger().error(
+                    f'start-up barrier: not ready after {timeout:g} s: ' + '; '.join(missing)
+                )
+                self.exit_code = 2
+                self.done.set()
+                return False
+            time.sleep(0.005)
+        return False
 
     def _log(self, level: str, text: str) -> None:
         _log_at(self.get_logger(), level, text)
@@ -357,6 +438,8 @@ class AcquireNode(GraphNode):
         threading.Thread(target=self._start_when_ready, name='acquire-start', daemon=True).start()
 
     def _start_when_ready(self) -> None:
+        if self.params['graph_wait_nodes'] and not self._wait_for_graph():
+            return
         want = int(self.params['wait_for_subscribers'])
         pub = self.pubs.block_pubs[topics.STAND_PRESSURE_BLOCK.name]
         if want > 0:
@@ -424,7 +507,7 @@ class AcquireNode(GraphNode):
         self._log('info', f'firing bag {result.bag}, summary {result.summary_path}')
         if self.params['report']:
             out = result.bag.with_name(result.bag.name + '_report')
-            self._reports.append(
+            self._report_procs.append(
                 subprocess.Popen(
                     [sys.executable, '-m', 'srm_analysis.report', str(result.bag), '-o', str(out), '-q'],
                     stdout=subprocess.DEVNULL,
@@ -466,12 +549,19 @@ class AcquireNode(GraphNode):
             f'acquired {s["blocks"]} blocks, {s["samples"]} samples in {s["sessions"]} session(s), '
             f'{s["gaps"]} gaps ({s["samples_missing"]} samples missing), {s["frames_lost"]} frames lost, '
             f'{s["overflow_frames"]} frames dropped on overflow, {s["errors"]} errors, '
-            f'{s["firings"]} firing(s)'
-            + ('' if complete else ': INCOMPLETE')
+            f'{s["firings"]} firing(s)' + ('' if complete else ': INCOMPLETE')
         )
-        if not complete and self.exit_code == 0:
-            self.exit_code = EXIT_INCOMPLETE
-        for proc in self._reports:
+        if not complete:
+            self.problems.append(
+                f'acquisition incomplete: {s["samples_missing"]} samples missing in {s["gaps"]} '
+                f'gaps, {s["overflow_frames"]} frames dropped on overflow'
+            )
+            if self.exit_code == 0:
+                self.exit_code = EXIT_INCOMPLETE
+        self.results.update(
+            {k: s[k] for k in ('samples', 'gaps', 'samples_missing', 'frames_lost', 'firings')}
+        )
+        for proc in self._report_procs:
             try:
                 _, err = proc.communicate(timeout=120)
             except subprocess.TimeoutExpired:
@@ -481,9 +571,14 @@ class AcquireNode(GraphNode):
         if self.pubs.timing:
             import numpy as np
 
-            np.savez(self.params['timing_file'], **{f'{k}.{w}': np.frombuffer(a, dtype=np.int64)
-                                                    for k, v in self.pubs.timing.items()
-                                                    for w, a in zip(('index', 'ns'), v, strict=True)})
+            np.savez(
+                self.params['timing_file'],
+                **{
+                    f'{k}.{w}': np.frombuffer(a, dtype=np.int64)
+                    for k, v in self.pubs.timing.items()
+                    for w, a in zip(('index', 'ns'), v, strict=True)
+                },
+            )
         path = self.params['stats_file']
         if path:
             Path(path).write_text(
