@@ -972,6 +972,14 @@ def _flight_table(s: dict[str, Any]) -> str:
             'rail_exit_speed',
             'd_range',
             'statically_stable',
+            # srm_flight (issue 13): initial critical period vs pitch period, misalignment flown
+            'critical_period_s',
+            'critical_period',
+            'pitch_period_s',
+            'pitch_period',
+            'burn_exceeds_critical_period',
+            'misalignment_angle_rad',
+            'misalignment_angle',
         )
         if k in s
     ]
