@@ -1420,8 +1420,6 @@ def salvage_file(path: Path, rosbag2_metadata: dict[str, Any], *, backup: bool =
     RecorderError
         The backup file exists already, or the new file cannot be written.
     """
-    from mcap.writer import CompressionType, Writer
-
     from srm_stand.errors import RecorderError
     from srm_stand.recorder import _dump_yaml, _Sink
 
@@ -1441,15 +1439,10 @@ def salvage_file(path: Path, rosbag2_metadata: dict[str, Any], *, backup: bool =
     try:
         with _Mapped(path) as mm:
             size = len(mm)
-            first = _CHUNK_PATTERN.search(mm, 8) if size > 8 else None
-            compression = (_compression_of(mm, first.start()) if first else None) or 'none'
-            kind = CompressionType.ZSTD if compression == 'zstd' else CompressionType.NONE
-            writer = Writer(sink, chunk_size=1 << 20, enable_crcs=True, enable_data_crcs=True,
-                            compression=kind)
-            writer.start(profile='ros2', library='srm_stand.integrity (recovered)')
-            kept = _Out(writer, schemas, channels, report)      # messages go straight to the new file
+            out = _RawMcap(sink, schemas, channels, report)
             _summary_records(mm, size, schemas, channels)
             pos = 8                          # top-level schemas/channels: walk until the first anomaly
+            loose: list[tuple[int, int, int, int, bytes]] = []   # top-level messages (unchunked files)
             while pos + 9 <= size:
                 op, length = _REC_HEAD.unpack_from(mm, pos)
                 end = pos + 9 + length
@@ -1458,10 +1451,13 @@ def salvage_file(path: Path, rosbag2_metadata: dict[str, Any], *, backup: bool =
                 if op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
                     found, whole = _salvage_records(mm[pos:end], complete=True)
                     if whole:
-                        _take(mm[pos:end], found, schemas, channels, kept)
+                        _take(mm[pos:end], found, schemas, channels, loose)
                 pos = end
+            out.start()
+            out.messages(loose)
             # Every chunk, wherever it is: a candidate header that parses and whose records match
-            # its CRC is intact; an accepted chunk is skipped whole, so only the bytes between
+            # its CRC is intact and copied as it is (with its message index, when that checks out
+            # against the chunk); an accepted chunk is skipped whole, so only the bytes between
             # chunks (indexes, damage) are searched.
             pos, cut_at = 8, None
             while pos < size:
@@ -1472,9 +1468,6 @@ def salvage_file(path: Path, rosbag2_metadata: dict[str, Any], *, backup: bool =
                 try:
                     head = _chunk_head(mm, cand, size)
                     recs, checked = _load_chunk(mm, head)
-                    found, whole = _salvage_records(recs, complete=True)
-                    if not whole:
-                        raise _BadRecordError('malformed records')
                 except _BadRecordError as exc:
                     if exc.truncated and head_ok(mm, cand, size):
                         cut_at = cand            # a chunk cut by the end of the file (if nothing follows)
@@ -1484,19 +1477,28 @@ def salvage_file(path: Path, rosbag2_metadata: dict[str, Any], *, backup: bool =
                     pos = cand + 1
                     continue
                 key = (head.start_ns, head.end_ns, head.crc, head.usize)
-                if not (checked and key in seen):   # a duplicated copy of a chunk is kept once
-                    seen.add(key)
-                    _take(recs, found, schemas, channels, kept)
-                    cut_at = None
+                if checked and key in seen:      # a duplicated copy of a chunk is kept once
+                    pos = head.end
+                    continue
+                if not out.copy_chunk(mm, head, recs, size):
+                    found, whole = _salvage_records(recs, complete=True)
+                    if not whole:
+                        pos = cand + 1
+                        continue
+                    batch: list[tuple[int, int, int, int, bytes]] = []
+                    _take(recs, found, schemas, channels, batch)
+                    out.messages(batch, compression=head.compression)
+                seen.add(key)
+                cut_at = None
                 pos = head.end
             if cut_at is not None:               # the cut: keep the whole messages that precede it
                 recs = _partial_records(mm, cut_at, size)
                 found, _ = _salvage_records(recs, complete=False)
-                _take(recs, found, schemas, channels, kept)
-        kept.finish()
+                batch = []
+                _take(recs, found, schemas, channels, batch)
+                out.messages(batch, compression=_compression_of(mm, cut_at) or '')
         report.dropped_bytes = sum(max(0, sp.end_offset - sp.offset) for sp in check.spans)
-        writer.add_metadata('rosbag2', {'serialized_metadata': _dump_yaml(rosbag2_metadata).strip()})
-        writer.finish()
+        out.finish({'serialized_metadata': _dump_yaml(rosbag2_metadata).strip()})
         sink.fsync()
     except OSError as exc:
         sink.close()
@@ -1518,43 +1520,188 @@ def salvage_file(path: Path, rosbag2_metadata: dict[str, Any], *, backup: bool =
     return report
 
 
-class _Out:
-    """Salvaged messages straight into the new file (flat memory); channels registered on use."""
+def _str(text: str) -> bytes:
+    raw = text.encode()
+    return _U32.pack(len(raw)) + raw
 
-    def __init__(self, writer: Any, schemas: dict[int, _SchemaRec], channels: dict[int, _ChannelRec],
+
+def _map(entries: dict[Any, Any], fmt_key: str, fmt_value: str) -> bytes:
+    body = b''.join((struct.pack(f'<{fmt_key}', k) if fmt_key != 's' else _str(k)) +
+                    (struct.pack(f'<{fmt_value}', v) if fmt_value != 's' else _str(v))
+                    for k, v in entries.items())
+    return _U32.pack(len(body)) + body
+
+
+def _record(op: int, content: bytes) -> bytes:
+    return _REC_HEAD.pack(op, len(content)) + content
+
+
+class _RawMcap:
+    """A minimal MCAP writer for recovery: intact chunks are copied byte for byte (with their
+    message index), salvaged messages go into new CRC-checked chunks; summary (schemas,
+    channels, statistics, chunk indexes, metadata index), data-section and summary CRCs."""
+
+    def __init__(self, sink: Any, schemas: dict[int, _SchemaRec], channels: dict[int, _ChannelRec],
                  report: FileSalvage) -> None:
-        self.writer, self.schemas, self.channels, self.report = writer, schemas, channels, report
-        self.schema_map: dict[int, int] = {}
-        self.channel_map: dict[int, int] = {}
-        self.pending: list[tuple[int, int, int, int, bytes]] = []
+        self.sink, self.schemas, self.channels, self.report = sink, schemas, channels, report
+        self.crc = 0
+        self.written_schemas: set[int] = set()
+        self.written_channels: set[int] = set()
+        self.chunk_indexes: list[bytes] = []
+        self.counts: dict[int, int] = {}
+        self.start_ns: int | None = None
+        self.end_ns: int | None = None
 
-    def append(self, m: tuple[int, int, int, int, bytes]) -> None:
-        cid = m[0]
-        if cid not in self.channel_map:
-            ch = self.channels.get(cid)
-            if ch is None:
-                self.pending.append(m)       # its channel record may come later (summary)
-                return
+    def _write(self, data: bytes | memoryview) -> None:
+        self.sink.write(data)
+        self.crc = zlib.crc32(data, self.crc)
+
+    def start(self) -> None:
+        self._write(MAGIC + _record(OP_HEADER, _str('ros2') + _str('srm_stand.integrity (recovered)')))
+        for cid in sorted(self.channels):
+            self._ensure_channel(cid)
+
+    def _schema_rec(self, sc: _SchemaRec) -> bytes:
+        return _record(OP_SCHEMA, _U16.pack(sc.id) + _str(sc.name) + _str(sc.encoding) +
+                       _U32.pack(len(sc.data)) + sc.data)
+
+    def _channel_rec(self, ch: _ChannelRec) -> bytes:
+        return _record(OP_CHANNEL, struct.pack('<HH', ch.id, ch.schema_id) + _str(ch.topic) +
+                       _str(ch.encoding) + _map(ch.metadata, 's', 's'))
+
+    def _ensure_channel(self, cid: int) -> bool:
+        ch = self.channels.get(cid)
+        if ch is None:
+            return False
+        if cid not in self.written_channels:
             sc = self.schemas.get(ch.schema_id)
-            if sc is not None and ch.schema_id not in self.schema_map:
-                self.schema_map[ch.schema_id] = self.writer.register_schema(sc.name, sc.encoding, sc.data)
-            self.channel_map[cid] = self.writer.register_channel(
-                ch.topic, ch.encoding, self.schema_map.get(ch.schema_id, 0), ch.metadata)
-        _, seq, log, pub, data = m
-        self.writer.add_message(self.channel_map[cid], log, data, pub, seq)
-        topic = self.channels[cid].topic
-        self.report.kept[topic] = self.report.kept.get(topic, 0) + 1
-        span = self.report.kept_span
-        self.report.kept_span = (log, log) if span is None else (min(span[0], log), max(span[1], log))
+            if sc is not None and sc.id not in self.written_schemas:
+                self._write(self._schema_rec(sc))
+                self.written_schemas.add(sc.id)
+            self._write(self._channel_rec(ch))
+            self.written_channels.add(cid)
+        return True
 
-    def finish(self) -> None:
-        pending, self.pending = self.pending, []
-        for m in pending:
-            if m[0] in self.channels:
-                self.append(m)
+    def _account(self, start: int, end: int, counts: dict[int, int]) -> None:
+        self.start_ns = start if self.start_ns is None else min(self.start_ns, start)
+        self.end_ns = end if self.end_ns is None else max(self.end_ns, end)
+        for cid, n in counts.items():
+            self.counts[cid] = self.counts.get(cid, 0) + n
+            topic = self.channels[cid].topic
+            self.report.kept[topic] = self.report.kept.get(topic, 0) + n
+        span = self.report.kept_span
+        self.report.kept_span = (start, end) if span is None else (min(span[0], start), max(span[1], end))
+
+    def _chunk_index(self, times: tuple[int, int], offset: int, length: int, *, mi_offsets: dict[int, int],
+                     mi_length: int, compression: str, sizes: tuple[int, int]) -> None:
+        self.chunk_indexes.append(_record(
+            OP_CHUNK_INDEX, struct.pack('<QQQQ', times[0], times[1], offset, length) +
+            _map(mi_offsets, 'H', 'Q') + _U64.pack(mi_length) + _str(compression) +
+            struct.pack('<QQ', *sizes)))
+
+    def copy_chunk(self, mm: Any, head: _ChunkHead, recs: Any, size: int) -> bool:
+        """Copy an intact chunk and its message index verbatim; False if they do not check out."""
+        index = _message_index(mm, head.end, size)
+        if index is None:
+            return False
+        for cid in index:
+            if cid not in self.channels:
+                return False
+        scratch = FileVerification(file='')
+        try:
+            counts = _fast_batch([(recs, index)], self.schemas, self.channels, res=scratch,
+                                 decoder=_Decoder(), blocks={}, decode=False, checked=True, layouts=set())
+        except (_BadRecordError, struct.error):
+            return False
+        if counts is None:
+            return False
+        for cid in index:            # channels whose only record sits inside this chunk count as written
+            self.written_channels.add(cid)
+            self.written_schemas.add(self.channels[cid].schema_id)
+        idx_end = head.end
+        mi_offsets: dict[int, int] = {}
+        offset = self.sink.tell()
+        while idx_end + 9 <= size and mm[idx_end] == OP_MESSAGE_INDEX:
+            (cid,) = _U16.unpack_from(mm, idx_end + 9)
+            mi_offsets[cid] = offset + (idx_end - head.offset)
+            idx_end += 9 + _U64.unpack_from(mm, idx_end + 1)[0]
+        view = memoryview(mm)
+        try:
+            self._write(view[head.offset:idx_end])
+        finally:
+            view.release()
+        self._chunk_index((head.start_ns, head.end_ns), offset, head.end - head.offset, mi_offsets=mi_offsets,
+                          mi_length=idx_end - head.end, compression=head.compression,
+                          sizes=(head.data_len, head.usize))
+        self._account(head.start_ns, head.end_ns, {cid: len(v) for cid, v in index.items()})
+        return True
+
+    def messages(self, msgs: Sequence[tuple[int, int, int, int, bytes]], *, compression: str = '') -> None:
+        """Salvaged messages into one new chunk (messages on an unknown channel are lost)."""
+        keep = []
+        for m in msgs:
+            if self._ensure_channel(m[0]):
+                keep.append(m)
             else:
                 lost = self.report.lost
                 lost['(channel record lost)'] = lost.get('(channel record lost)', 0) + 1
+        if not keep:
+            return
+        keep.sort(key=lambda m: m[2])
+        parts, index = [], {}
+        pos = 0
+        for cid, seq, log, pub, data in keep:
+            rec = _record(OP_MESSAGE, _MSG_HEAD.pack(cid, seq, log, pub) + data)
+            index.setdefault(cid, []).append((log, pos))
+            parts.append(rec)
+            pos += len(rec)
+        raw = b''.join(parts)
+        if compression == 'zstd':
+            import zstandard
+
+            data = zstandard.ZstdCompressor().compress(raw)
+        else:
+            compression, data = '', raw
+        start, end = keep[0][2], keep[-1][2]
+        chunk = _record(OP_CHUNK, struct.pack('<QQQI', start, end, len(raw), zlib.crc32(raw)) +
+                        _str(compression) + _U64.pack(len(data)) + data)
+        offset = self.sink.tell()
+        self._write(chunk)
+        mi_offsets = {}
+        mi_start = self.sink.tell()
+        for cid, entries in index.items():
+            mi_offsets[cid] = self.sink.tell()
+            body = b''.join(struct.pack('<QQ', log, off) for log, off in entries)
+            self._write(_record(OP_MESSAGE_INDEX, _U16.pack(cid) + _U32.pack(len(body)) + body))
+        self._chunk_index((start, end), offset, len(chunk), mi_offsets=mi_offsets,
+                          mi_length=self.sink.tell() - mi_start, compression=compression,
+                          sizes=(len(data), len(raw)))
+        counts: dict[int, int] = {}
+        for m in keep:
+            counts[m[0]] = counts.get(m[0], 0) + 1
+        self._account(start, end, counts)
+
+    def finish(self, rosbag2: dict[str, str]) -> None:
+        """Metadata record, DataEnd, summary and footer."""
+        meta_offset = self.sink.tell()
+        meta = _record(OP_METADATA, _str('rosbag2') + _map(rosbag2, 's', 's'))
+        self._write(meta)
+        self.sink.write(_record(OP_DATA_END, _U32.pack(self.crc)))
+        summary_start = self.sink.tell()
+        parts = [self._schema_rec(sc) for _, sc in sorted(self.schemas.items())
+                 if any(ch.schema_id == sc.id for ch in self.channels.values())]
+        parts += [self._channel_rec(ch) for _, ch in sorted(self.channels.items())]
+        total = sum(self.counts.values())
+        parts.append(_record(OP_STATISTICS, struct.pack('<QHIIII', total, len(parts) - len(self.channels),
+                                                         len(self.channels), 0, 1, len(self.chunk_indexes)) +
+                             struct.pack('<QQ', self.start_ns or 0, self.end_ns or 0) +
+                             _map(self.counts, 'H', 'Q')))
+        parts += self.chunk_indexes
+        parts.append(_record(OP_METADATA_INDEX, struct.pack('<QQ', meta_offset, len(meta)) + _str('rosbag2')))
+        summary = b''.join(parts)
+        footer_head = _REC_HEAD.pack(OP_FOOTER, 20) + struct.pack('<QQ', summary_start, 0)
+        crc = zlib.crc32(footer_head, zlib.crc32(summary))
+        self.sink.write(summary + footer_head + _U32.pack(crc) + MAGIC)
 
 
 def _compression_of(mm: Any, pos: int) -> str | None:
