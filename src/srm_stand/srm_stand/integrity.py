@@ -1405,7 +1405,8 @@ def _salvage_records(records: Any, complete: bool) -> tuple[list[tuple[int, Any,
     return out, True
 
 
-def salvage_file(path: Path, rosbag2_metadata: dict[str, Any], *, backup: bool = True) -> FileSalvage:
+def salvage_file(path: Path, rosbag2_metadata: dict[str, Any], *, backup: bool = True,
+                 check: FileVerification | None = None) -> FileSalvage:
     """Rewrite one damaged MCAP file with every intact message; swap it in atomically.
 
     Intact: messages of chunks whose CRC32 matches (or that carry none and parse), and the
@@ -1428,7 +1429,7 @@ def salvage_file(path: Path, rosbag2_metadata: dict[str, Any], *, backup: bool =
     if backup and orig.exists():
         raise RecorderError(f'{orig}: a backup from an earlier recovery exists; move it away '
                             f'(or use --no-backup) before recovering {path.name} again')
-    check = verify_mcap_file(path, decode=False)
+    check = check if check is not None else verify_mcap_file(path, decode=False)
     report.spans = list(check.spans)
     schemas: dict[int, _SchemaRec] = {}
     channels: dict[int, _ChannelRec] = {}

@@ -716,7 +716,7 @@ def recover_bag(path: str | Path, *, backup: bool = True) -> RecoveryReport:
         if not check.spans:
             report.intact.append(file.name)
             continue
-        salvage = salvage_file(file, old_info, backup=backup)
+        salvage = salvage_file(file, old_info, backup=backup, check=check)
         report.repaired.append(file.name)
         report.dropped_bytes += salvage.dropped_bytes
         report.spans.extend(salvage.spans)
