@@ -121,8 +121,8 @@ def _scaled(v: Any, scale: float, fmt: str) -> str:
     return format(float(v) * scale, fmt) if _finite(v) else '-'
 
 
-def _pct(v: Any, *, sign: bool = False) -> str:
-    return format(100 * float(v), '+.1f' if sign else '.1f') + ' %' if _finite(v) else '-'
+def _pct(v: Any, *, sign: bool = False, digits: int = 1) -> str:
+    return format(100 * float(v), f'{"+" if sign else ""}.{digits}f') + ' %' if _finite(v) else '-'
 
 
 def _json(obj: Any) -> Any:
@@ -346,9 +346,10 @@ def _sensitivity_table(fits: list[SensitivityFit]) -> str:
             f'<td>{_ci(f.sigma_p_textbook, f.sigma_p_textbook_ci)}</td>'
             f'<td>{_num(1e3 * f.sigma_p_file if _finite(f.sigma_p_file) else None, ".3f")}</td>'
             f'<td>{_num(1e3 * f.sigma_p_paper if _finite(f.sigma_p_paper) else None, ".3f")}</td>'
-            f'<td>{_pct(f.deviation_file, sign=True)}</td><td>{_pct(f.deviation_paper, sign=True)}</td>'
+            f'<td>{_pct(f.deviation_file, sign=True, digits=2)}</td>'
+            f'<td>{_pct(f.deviation_paper, sign=True, digits=2)}</td>'
             f'<td>{_ci(f.action_slope, f.action_slope_ci, fmt=".3f")}</td>'
-            f'<td>{_pct(f.residual_rms)}</td><td>{html.escape(f.message)}</td></tr>'
+            f'<td>{_pct(f.residual_rms, digits=3)}</td><td>{html.escape(f.message)}</td></tr>'
         )
     return f'<table id="sensitivity">{head}{body}</table>'
 
