@@ -107,7 +107,10 @@ def _fields(msg: Any) -> dict[str, Any]:
 def _same(a: dict[str, Any], b: dict[str, Any]) -> bool:
     for k, va in a.items():
         vb = b[k]
-        if isinstance(va, float):
+        if isinstance(va, np.ndarray):
+            if not np.array_equal(va, vb, equal_nan=True):
+                return False
+        elif isinstance(va, float):
             if not (va == vb or (math.isnan(va) and math.isnan(vb)) or math.isclose(va, vb, rel_tol=1e-9)):
                 return False
         elif va != vb:
@@ -156,13 +159,58 @@ def _run_graph(tmp: Path, name: str, *, live: bool) -> Path:
     return record
 
 
+def _offline_events(bag: Path) -> list[dict[str, Any]]:
+    """The events ``srm analyze`` finds in the bag (the analysis code on the complete record)."""
+    from srm_analysis.cli import analyze_bag
+
+    found: list[dict[str, Any]] = []
+
+    def walk(o: Any) -> None:
+        if isinstance(o, dict):
+            for k, v in o.items():
+                if k == 'events' and isinstance(v, list):
+                    found.extend(v)
+                else:
+                    walk(v)
+        elif isinstance(o, list):
+            for x in o:
+                walk(x)
+
+    walk(analyze_bag(bag))
+    return found
+
+
+EVENT_KEYS = (
+    'sensor_id',
+    'event_id',
+    'level',
+    'start',
+    'end',
+    'peak_amplitude_ratio',
+    'peak_frequency',
+    'peak_time',
+    'peak_to_peak',
+    'max_dc_shift',
+    'nearest_mode',
+    'flags',
+    'frames',
+    'close_reason',
+)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize('name', BAGS)
 def test_daq_sim_through_srm_run_source_equals_replay(tmp_path: Path, name: str) -> None:
     replay = _run_graph(tmp_path, name, live=False)
     live = _run_graph(tmp_path, name, live=True)
-    ev_r = [_fields(m) for m in _messages(replay, '/analysis/events')]
     ev_l = [_fields(m) for m in _messages(live, '/analysis/events')]
+    # the live graph's events are the analysis of the whole bag, field by field
+    offline = _offline_events(ROOT / 'bags' / name)
+    assert len(ev_l) == len(offline) and offline
+    for a, b in zip(offline, ev_l, strict=True):
+        assert _same({k: a[k] for k in EVENT_KEYS}, {k: b[k] for k in EVENT_KEYS}), (a, b)
+    # ... and those of the replayed graph
+    ev_r = [_fields(m) for m in _messages(replay, '/analysis/events')]
     assert len(ev_l) == len(ev_r)
     for a, b in zip(ev_r, ev_l, strict=True):
         assert _same(a, b), (a, b)

@@ -227,6 +227,11 @@ class _Publishers:
         )
         m.header.stamp = stamp(rs.stamp_ns)
         self.firing_pub.publish(m)
+        if self.firing_pub.get_subscription_count() > 0:
+            # Subscribers (the analysis) must know the firing before its first block: a block
+            # taken first would be analysed under the previous firing and then reset.
+            self.firing_pub.wait_for_all_acked(Duration(seconds=2.0))
+            time.sleep(0.02)
         self._decim.clear()
         self.node.get_logger().info(
             f'record {rs.record}: '
