@@ -15,9 +15,14 @@ bag directory
     ``F = C_F(p) p A_t`` and the nozzle mass flow (``p A_t / c*`` when choked) with C_F,
     A_t and c* of ``srm_stand.ballistics`` for the bag's motor (:func:`nozzle_from_motor`).
 ``.csv``
-    Two columns: time s, thrust N (optional header line; ``#`` comments).
+    Two columns: time s, thrust N (optional header line; ``#`` comments). Times may be
+    negative (a DAQ export with t = 0 at the trigger and a pre-trigger record): every
+    curve is re-based at ignition, so only the spacing matters. Text is UTF-8 (a BOM is
+    accepted); a file that is not UTF-8 is read as Latin-1 with a warning (headers such as
+    ``Schub [N]`` or ``µs`` from European DAQ exports); a binary file is an error.
 ``.eng``
-    RASP engine file: ``;`` comments, one header line, then ``time thrust`` pairs.
+    RASP engine file: ``;`` comments, one header line, then ``time thrust`` pairs (times
+    from ignition, >= 0: a negative time is an error).
 
 Validation: NaN or significantly negative samples (below ``-negative_fraction`` of the
 peak) and time going backwards are one-line :class:`~srm_flight.errors.ThrustDataError`
@@ -333,9 +338,29 @@ def nozzle_from_motor(motor: str = 'sprm01') -> Nozzle:
 
 
 # -- readers ------------------------------------------------------------------------------------
+def _read_text(path: Path) -> str:
+    """Text of a thrust file: UTF-8, else Latin-1 with a warning; binary files rejected."""
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ThrustDataError(f'{path}: cannot read ({exc.strerror})') from None
+    if b'\x00' in raw[:65536]:
+        raise ThrustDataError(f'{path}: binary file (NUL bytes), not a text thrust file')
+    try:
+        return raw.decode('utf-8-sig')
+    except UnicodeDecodeError as exc:
+        warnings.warn(
+            ThrustDataWarning(
+                f'{path}: not UTF-8 (byte 0x{raw[exc.start]:02x} at offset {exc.start}): read as Latin-1'
+            ),
+            stacklevel=3,
+        )
+        return raw.decode('latin-1')
+
+
 def _read_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
     rows: list[tuple[float, float]] = []
-    for lineno, line in enumerate(path.read_text().splitlines(), 1):
+    for lineno, line in enumerate(_read_text(path).splitlines(), 1):
         s = line.split('#', 1)[0].strip()
         if not s:
             continue
@@ -355,7 +380,7 @@ def _read_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _read_eng(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    lines = [ln.split(';', 1)[0].strip() for ln in path.read_text().splitlines()]
+    lines = [ln.split(';', 1)[0].strip() for ln in _read_text(path).splitlines()]
     lines = [ln for ln in lines if ln]
     if len(lines) < 2:
         raise ThrustDataError(f'{path}: RASP file needs a header line and data points')
@@ -368,6 +393,8 @@ def _read_eng(path: Path) -> tuple[np.ndarray, np.ndarray]:
             raise ThrustDataError(f'{path}: RASP data line {k} is not "time thrust": {ln[:40]!r}') from None
     arr = np.asarray(rows)
     t, F = arr[:, 0], arr[:, 1]
+    if t[0] < 0.0:
+        raise ThrustDataError(f'{path}: RASP time {t[0]:g} s < 0 (times count from ignition, >= 0)')
     if t[0] > 0.0:  # RASP files start implicitly at (0, 0)
         t, F = np.concatenate([[0.0], t]), np.concatenate([[0.0], F])
     return t, F
