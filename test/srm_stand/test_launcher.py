@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -223,3 +225,253 @@ def test_run_with_foxglove_serves_the_replayed_blocks(tmp_path: Path) -> None:
     for _, _, payload in frames:
         got = decode_block(payload)
         np.testing.assert_array_equal(got.samples, source_blocks[got.first_index].samples)
+
+
+# -- issue 9: the live graph loses nothing and never reports a wrong result as a good one ---------
+
+ROOT = Path(__file__).resolve().parents[2]
+VIOLENT = ROOT / 'bags' / 'sprm01_233K_violent'
+EXTERNAL = ROOT.parent / 'shared' / 'external' / 'rosbag2'
+
+
+def _node_pids(lines: list[str]) -> list[int]:
+    return [int(m.group(1)) for ln in lines if (m := re.search(r'\] started \S+ \(pid (\d+)\)', ln))]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state != 'Z'
+
+
+def _wait_gone(pids: list[int], timeout: float) -> list[int]:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end and any(_alive(p) for p in pids):
+        time.sleep(0.1)
+    return [p for p in pids if _alive(p)]
+
+
+def _flight_summaries(path: Path) -> list:
+    ts = bag_io.typestore()
+    reader = bag_io.open_reader(path)
+    try:
+        conns = [c for c in reader.connections if c.topic == '/flight/summary']
+        return [ts.deserialize_cdr(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
+    finally:
+        reader.close()
+
+
+def _thrust_bag(path: Path, *, pre: float) -> Path:
+    """A 40 kN, 1 s burn preceded by ``pre`` s of quiet (pre = 0: the record starts burning)."""
+    n_pre, n_burn, n_post = round(FS * pre), round(FS * 1.0), round(FS * 0.3)
+    rng = np.random.default_rng(5)
+    thrust = np.concatenate([np.zeros(n_pre), np.full(n_burn, 4e4), np.zeros(n_post)])
+    thrust += rng.normal(0, 5, thrust.size)
+    pressure = 5e6 * (thrust > 1e3) + 1e5 + rng.normal(0, 1e4, thrust.size)
+    chans = [bag_io.Channel('p_head', 'head_end', 'pressure', 'Pa', FS, 10**9, pressure),
+             bag_io.Channel('thrust', 'load_cell', 'force', 'N', FS, 10**9, thrust)]
+    return bag_io.write_canonical_bag(path, chans, firing=bag_io.FiringInfo(motor='sprm01'))
+
+
+def test_run_accounts_every_topic_and_keeps_run_stats(tmp_path: Path) -> None:
+    source = _make_bag(tmp_path / 'source', seconds=1.0)
+    record = tmp_path / 'rec'
+    run = Launcher('run', '--bag', str(source), '--rate', '0', '--record', str(record), '--no-flight',
+                   '--stop-when-done')
+    try:
+        assert run.wait(timeout=120) == 0, run.text
+    finally:
+        run.kill()
+    assert 'start-up barrier passed' in run.text
+    stats = json.loads((record / 'run_stats.json').read_text())
+    assert stats['ok'] and stats['problems'] == [], stats['problems']
+    rows = {r['topic']: r for r in stats['topics']}
+    block = rows['/stand/pressure/block']
+    assert block['published'] == block['recorded'] == 100 and block['consumed'] == {'analysis': 100}
+    for topic in ('/stand/thrust/block', '/stand/pressure', '/stand/thrust', '/stand/firing', '/clock',
+                  '/stand/replay/status', '/analysis/status', '/analysis/spectrum',
+                  '/analysis/mean_pressure'):
+        assert rows[topic]['published'] == rows[topic]['recorded'] > 0, (topic, rows[topic])
+    # the table, one line per topic, is the end of the output
+    assert any(ln.startswith('[srm     ] /stand/pressure/block') and ln.endswith('ok') for ln in run.lines)
+    with ReplayBag(record) as bag:  # nothing recorded that was not published (no empty topics either)
+        assert {t for t, i in bag.topics.items() if i.count} >= {t for t, r in rows.items() if r['published']}
+
+
+def test_flight_whose_record_begins_after_ignition_is_incomplete(tmp_path: Path) -> None:
+    source = _thrust_bag(tmp_path / 'late', pre=0.0)
+    record = tmp_path / 'rec'
+    run = Launcher('run', '--bag', str(source), '--rate', '0', '--record', str(record), '--no-analysis',
+                   '--stop-when-done')
+    try:
+        assert run.wait(timeout=120) == 1, run.text
+    finally:
+        run.kill()
+    assert 'srm run: error: flight: flight INCOMPLETE: thrust record began after ignition' in run.text
+    assert 'Traceback' not in run.text
+    (summary,) = _flight_summaries(record)
+    assert summary.status == 1 and 'began after ignition' in summary.status_reason
+    stats = json.loads((record / 'run_stats.json').read_text())
+    assert not stats['ok'] and stats['results']['flight']['status'] == 'INCOMPLETE'
+
+
+def test_complete_flight_is_complete(tmp_path: Path) -> None:
+    source = _thrust_bag(tmp_path / 'good', pre=0.2)
+    record = tmp_path / 'rec'
+    run = Launcher('run', '--bag', str(source), '--rate', '0', '--record', str(record), '--no-analysis',
+                   '--stop-when-done')
+    try:
+        assert run.wait(timeout=120) == 0, run.text
+    finally:
+        run.kill()
+    (summary,) = _flight_summaries(record)
+    assert summary.status == 0 and summary.status_reason == '' and summary.range > 0
+
+
+def test_sighup_stops_the_graph_recorder_last_and_reports_the_cut_flight(tmp_path: Path) -> None:
+    record = tmp_path / 'rec'
+    run = Launcher('run', '--bag', str(VIOLENT), '--record', str(record))
+    try:
+        run.wait_line('ignition at stamp', 90)
+        time.sleep(0.6)  # mid-burn, off the launch rail
+        run.proc.send_signal(signal.SIGHUP)
+        rc = run.wait(timeout=60)
+    finally:
+        run.kill()
+    assert rc == 1, run.text  # not 129: stopped cleanly, but the flight was cut short
+    assert 'SIGHUP: stopping the nodes (recorder last)' in run.text
+    assert 'flight INCOMPLETE (the graph stopped' in run.text
+    assert 'Traceback' not in run.text
+    assert _wait_gone(_node_pids(run.lines), 5) == []
+    (summary,) = _flight_summaries(record)  # the MCAP was closed: readable, with the cut flight in it
+    assert summary.status == 1 and 'the graph stopped' in summary.status_reason
+    assert json.loads((record / 'run_stats.json').read_text())['ok'] is False
+
+
+def test_sigkill_of_the_launcher_leaves_no_orphan(tmp_path: Path) -> None:
+    run = Launcher('run', '--bag', str(VIOLENT), '--record', str(tmp_path / 'rec'), '--', '-p', 'loop:=true')
+    try:
+        run.wait_line('start-up barrier passed', 90)
+        pids = _node_pids(run.lines)
+        assert len(pids) == 4 and all(_alive(p) for p in pids)
+        os.kill(run.proc.pid, signal.SIGKILL)
+        run.proc.wait()
+        assert _wait_gone(pids, 15) == [], 'nodes outlived the launcher'
+    finally:
+        run.kill()
+
+
+@pytest.mark.parametrize('delay', [0.8, 2.5])
+def test_signal_during_startup_is_honoured_without_traceback(tmp_path: Path, delay: float) -> None:
+    # started from a script in the background: SIGINT arrives ignored (SIG_IGN) in the launcher
+    cmd = (f'trap "" INT; exec {sys.executable} -m srm_stand.cli run --bag {VIOLENT} '
+           f'--record {tmp_path / "rec"} -- -p loop:=true')
+    proc = subprocess.Popen(['sh', '-c', cmd], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert 'Traceback' not in out and 'KeyboardInterrupt' not in out
+    assert 'Ctrl-C: stopping the nodes' in out or 'interrupted before any node started' in out, out
+    assert proc.returncode in (0, 1, 130), out
+    assert _wait_gone(_node_pids(out.splitlines()), 5) == []
+
+
+@pytest.mark.skipif(not (EXTERNAL / 'talker_mcap').is_dir(), reason='../shared/external/rosbag2 not present')
+def test_a_bag_without_sample_blocks_plays_through_the_graph(tmp_path: Path) -> None:
+    bag = EXTERNAL / 'talker_mcap'
+    record = tmp_path / 'rec'
+    run = Launcher('run', '--bag', str(bag), '--record', str(record), '--rate', '0', '--stop-when-done')
+    try:
+        assert run.wait(timeout=90) == 0, run.text
+    finally:
+        run.kill()
+    assert ('analysis: talker_mcap has no /stand/pressure/block: nothing for the analysis node, '
+            'not started') in run.text
+    assert ('flight: talker_mcap has no /stand/thrust/block: nothing for the flight node, '
+            'not started') in run.text
+    assert 'Traceback' not in run.text
+    with ReplayBag(bag) as src, ReplayBag(record) as rec:
+        for topic, info in src.topics.items():
+            if topic not in ('/rosout', '/parameter_events'):
+                assert rec.topics[topic].count == info.count > 0
+    stats = json.loads((record / 'run_stats.json').read_text())
+    assert stats['ok'], stats['problems']
+
+
+@pytest.mark.parametrize(('remap', 'message'), [
+    ('/stand/pressure/block:=/clock',
+     'srm run: error: remap /stand/pressure/block:=/clock: /clock is already a '
+     'topic of type rosgraph_msgs/msg/Clock, /stand/pressure/block is srm_interfaces/msg/SampleBlock'),
+    ('/stand/pressure/block:=/stand/thrust/block',
+     'srm run: error: remap onto /stand/thrust/block: '
+     '/stand/pressure/block, /stand/thrust/block would be merged into one topic'),
+    ('/stand/pressure:=/stand/thrust',
+     'srm run: error: remap /stand/pressure:=/stand/thrust: /stand/thrust is '
+     'already a topic of type geometry_msgs/msg/WrenchStamped'),
+])
+def test_bad_remap_is_one_line_before_anything_starts(tmp_path: Path, remap: str, message: str) -> None:
+    run = Launcher('run', '--bag', str(VIOLENT), '--record', str(tmp_path / 'rec'), '--', '-r', remap)
+    assert run.wait(timeout=30) == 2
+    assert message in run.text and len(run.lines) == 1, run.text
+    assert not (tmp_path / 'rec').exists()
+
+
+def test_remap_of_a_topic_not_in_the_bag_is_a_warning(tmp_path: Path) -> None:
+    source = _make_bag(tmp_path / 'source', seconds=0.2)
+    run = Launcher('run', '--bag', str(source), '--no-record', '--no-analysis', '--no-flight', '--rate', '0',
+                   '--stop-when-done', '--', '-r', '/not/there:=/x')
+    assert run.wait(timeout=60) == 0, run.text
+    assert '] warning: remap /not/there:=/x: no topic /not/there in the bag or the graph' in run.text
+
+
+def test_srm_play_remap_onto_clock_is_one_line(tmp_path: Path) -> None:
+    source = _make_bag(tmp_path / 'source', seconds=0.2)
+    proc = subprocess.run([sys.executable, '-m', 'srm_stand.cli', 'play', str(source), '--ros-args', '-r',
+                           '/stand/pressure/block:=/clock'],
+                          capture_output=True, text=True, timeout=30, check=False)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == ('replay_node: error: /clock [rosgraph_msgs/msg/Clock]: would be published '
+                                   'on /clock, which already carries another message type (check the remaps)')
+
+
+def test_barrier_timeout_names_what_is_missing(tmp_path: Path) -> None:
+    source = _make_bag(tmp_path / 'source', seconds=0.2)
+    run = Launcher('run', '--bag', str(source), '--no-record', '--no-analysis', '--no-flight',
+                   '--wait-for', '/stand/pressure=1', '--', '-p', 'graph_timeout:=2.0')
+    assert run.wait(timeout=60) == 1, run.text
+    assert ('replay stopped: ReplayError: start-up barrier: not ready after 2 s: '
+            'replay_node: /stand/pressure matched 0 of 1 subscribers (1 extra)') in run.text
+
+
+def test_soak_under_load_same_result_nothing_lost(tmp_path: Path) -> None:
+    """A short version of bench/soak.py: 2 runs at rate 0 while two busy loops load both cores."""
+    busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(2)]
+    runs = []
+    try:
+        for i in range(2):
+            record = tmp_path / f'rec{i}'
+            run = Launcher('run', '--bag', str(VIOLENT), '--rate', '0', '--record', str(record),
+                           '--stop-when-done')
+            try:
+                assert run.wait(timeout=240) == 0, run.text
+            finally:
+                run.kill()
+            runs.append(json.loads((record / 'run_stats.json').read_text()))
+    finally:
+        for p in busy:
+            p.kill()
+            p.wait()
+    ranges = [r['results']['flight']['range'] for r in runs]
+    assert ranges[0] == ranges[1] > 20000.0 and all(r['ok'] for r in runs)
+    timed = ('/clock', '/stand/replay/status', '/diagnostics', '/flight/path')
+    counts = [{t['topic']: t['recorded'] for t in r['topics'] if t['topic'] not in timed} for r in runs]
+    assert counts[0] == counts[1]
+    assert all(t['published'] == t['recorded'] for r in runs for t in r['topics']
+               if t['published'] is not None)

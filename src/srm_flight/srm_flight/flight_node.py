@@ -450,6 +450,22 @@ class FlightNode(GraphNode):
             self.get_logger().error(f'flight not completed: {exc}')
             self.problems.append(f'flight not completed: {exc}'.splitlines()[0])
             self.results['status'] = 'FAILED'
+            if self.incomplete:  # cut short: say so on /flight/summary too (no trajectory to give)
+                self._incomplete(f'flight not completed: {exc}'.splitlines()[0])
+                msg = FlightSummary()
+                msg.header.stamp = self._stamp(self._t_last())
+                msg.header.frame_id = FRAME
+                for name in ('elevation', 'range', 'apogee', 'burnout_speed', 'burnout_time', 'max_alpha',
+                             'flight_time', 'rail_exit_speed', 'rail_exit_time', 'total_impulse'):
+                    setattr(msg, name, math.nan)
+                msg.elevation = math.radians(self.elevation_deg)
+                msg.rocket, msg.thrust_source = self.rocket.source, self._thrust_sub.topic_name
+                msg.status = FlightSummary.STATUS_INCOMPLETE
+                msg.status_reason = '; '.join(self.incomplete)
+                for name in ('range', 'apogee', 'burnout_speed', 'max_alpha', 'flight_time',
+                             'rail_exit_speed'):
+                    setattr(msg, f'd_{name}', math.nan)
+                self.pub_summary.publish(msg)
             self.mark_done()
             return
         dec = result.decimated(2000)

@@ -256,7 +256,8 @@ class ReplayNode(GraphNode):
                                         f'{STATUS_TOPIC} [{topics.REPLAY_STATUS.type}]')
         self._check_collisions()
         self._reports: dict[str, dict[str, Any]] = {}
-        self._graph_started = not self._list_param('graph_wait_nodes')
+        waits = self._list_param('graph_wait_nodes') + self._list_param('graph_wait_extra')
+        self._graph_started = not waits
         self.create_subscription(String, topics.READY.name, self._on_ready,
                                  QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                                             durability=DurabilityPolicy.TRANSIENT_LOCAL))
@@ -338,7 +339,7 @@ class ReplayNode(GraphNode):
             return True
         timeout = float(self._params['graph_timeout'])
         t0 = time.monotonic()
-        nodes = ', '.join(self._list_param('graph_wait_nodes'))
+        nodes = ', '.join(self._list_param('graph_wait_nodes')) or 'no node'
         self.get_logger().info(f'start-up barrier: waiting for {nodes} and every matched endpoint')
         while not self._stop.is_set():
             missing = self._barrier_missing()
