@@ -483,3 +483,33 @@ def test_sample_block_invariants_in_chunks_without_crc(tmp_path: Path, value: fl
     assert report.files[0].chunks_without_crc == (1 if ok else 0)
     if not ok:
         assert 'SampleBlock: infinite sample' in report.spans[0].reason
+
+
+def test_crc32_combine_matches_zlib() -> None:
+    from srm_stand.integrity import crc32_combine
+
+    rng = np.random.default_rng(2)
+    for n1, n2 in ((1, 1), (1000, 12345), (70_000, 3), (5, 0)):
+        a, b = rng.bytes(n1), rng.bytes(n2)
+        assert crc32_combine(zlib.crc32(a), zlib.crc32(b), len(b)) == zlib.crc32(a + b)
+
+
+def test_parallel_verification_agrees_with_one_process(bags: dict[str, Path], tmp_path: Path) -> None:
+    from srm_stand.integrity import verify_mcap_file
+
+    for name in ('shipped', 'recorder_none', 'recorder_zstd'):
+        f = _mcap(bags[name])
+        one = verify_mcap_file(f)
+        two = verify_mcap_file(f, jobs=2, parallel_min=0)
+        assert (one.messages, one.chunks, one.spans) == (two.messages, two.chunks, two.spans)
+        assert one.notes == two.notes
+    case = tmp_path / 'p'
+    shutil.copytree(bags['recorder_none'], case)
+    f = _mcap(case)
+    data = bytearray(f.read_bytes())
+    chunk = _walk(bytes(data))[-2]
+    data[chunk['end'] + 12] ^= 0x40          # a message index record: outside every chunk
+    f.write_bytes(bytes(data))
+    one, two = verify_mcap_file(f), verify_mcap_file(f, jobs=2, parallel_min=0)
+    assert [s.reason for s in one.spans] == [s.reason for s in two.spans] == [
+        'data-section CRC mismatch outside the chunks (index or metadata records)']

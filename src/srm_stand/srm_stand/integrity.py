@@ -57,6 +57,7 @@ __all__ = [
     'FileVerification',
     'check_summary',
     'checked_messages',
+    'crc32_combine',
     'damage_message',
     'damaged_chunks',
     'diagnose_unopenable',
@@ -696,12 +697,37 @@ class BagVerification:
         return '\n'.join(lines)
 
 
-def verify_mcap_file(path: Path, *, decode: bool = True) -> FileVerification:
-    """Walk every record of one MCAP file (not trusting its summary)."""
+def verify_mcap_file(path: Path, *, decode: bool = True, jobs: int = 1,
+                     parallel_min: int = 256 << 20) -> FileVerification:
+    """Walk every record of one MCAP file (not trusting its summary).
+
+    ``jobs`` > 1 and a file of at least ``parallel_min`` bytes with an intact summary: the
+    file is cut at chunk boundaries into ``jobs`` parts walked in parallel processes (the
+    data-section CRC is combined from the parts); any damage found makes it walk the whole
+    file again in one process, so damaged ranges are always reported the same way.
+    """
+    path = Path(path)
+    if jobs > 1 and path.stat().st_size >= parallel_min:
+        got = _verify_parallel(path, decode=decode, jobs=jobs)
+        if got is not None:
+            return got
+    res, pending, good, blocks, _ = _verify_part(path, decode=decode)
+    _check_blocks(blocks, res)
+    res.spans.extend(_bound_spans(str(path), pending, good))
+    return res
+
+
+def _verify_part(path: Path, *, decode: bool, start: int = 8, stop: int | None = None,
+                 schemas: dict[int, _SchemaRec] | None = None,
+                 channels: dict[int, _ChannelRec] | None = None, final: bool = True,
+                 ) -> tuple[FileVerification, list[Any], list[Any], dict[str, list[Any]],
+                            tuple[int, int, int | None, int]]:
+    """Walk ``[start, stop)`` (record-aligned); returns (result, damage, intact chunks, blocks,
+    (crc of the walked data-section bytes, bytes covered, DataEnd offset or None, stored CRC))."""
     res = FileVerification(file=str(path))
     decoder = _Decoder()
-    schemas: dict[int, _SchemaRec] = {}
-    channels: dict[int, _ChannelRec] = {}
+    schemas = {} if schemas is None else dict(schemas)
+    channels = {} if channels is None else dict(channels)
     pending: list[tuple[int, int, str, Any]] = []   # damage before its time bounds are known
     good_chunks: list[tuple[int, int, int]] = []     # (offset, start_ns, end_ns) of intact chunks
     seen_chunks: set[tuple[int, int, int, int]] = set()
@@ -711,14 +737,17 @@ def verify_mcap_file(path: Path, *, decode: bool = True) -> FileVerification:
         size = res.size = len(mm)
         if size == 0:
             res.spans.append(DamagedSpan(str(path), 0, 0, 'empty file (0 bytes)'))
-            return res
-        if size < 8 or bytes(mm[:8]) != MAGIC:
+            return res, [], [], {}, (0, 0, None, 0)
+        if start == 8 and (size < 8 or bytes(mm[:8]) != MAGIC):
             pending.append((0, min(8, size), 'MCAP magic missing at the start', None))
-        pos = 8
+        pos = start
+        stop = size if stop is None else stop
         data_end = None
+        stored_crc = 0
 
         view = memoryview(mm)
-        dcrc = [zlib.crc32(view[:min(8, size)]), min(8, size)]   # running data-section CRC, bytes covered
+        # running data-section CRC and the offset it covers up to (a part after the first starts at 0)
+        dcrc = [zlib.crc32(view[:min(8, size)]), min(8, size)] if start == 8 else [0, start]
         batch: list[tuple[Any, ...]] = []
         batch_keys: set[tuple[int, int, int, int]] = set()
         batch_bytes = [0]
@@ -772,7 +801,7 @@ def verify_mcap_file(path: Path, *, decode: bool = True) -> FileVerification:
                     continue
                 accept(c_pos, head, key, checked, msgs)
 
-        while pos < size:
+        while pos < stop:
             if pos + 9 > size:
                 damage(pos, size, f'file cut at byte {size} (record header incomplete)')
                 break
@@ -835,7 +864,8 @@ def verify_mcap_file(path: Path, *, decode: bool = True) -> FileVerification:
                 if not stored and res.chunks == 0:
                     res.notes.append('no CRC in this file (unchunked, no data-section CRC): records and '
                                      'messages checked, their bytes cannot be proven unchanged')
-                if stored and not pending and dcrc[1] == pos and dcrc[0] != stored:
+                stored_crc = stored
+                if start == 8 and stored and not pending and dcrc[1] == pos and dcrc[0] != stored:
                     damage(8, pos, 'data-section CRC mismatch outside the chunks (index or metadata records)')
                 pos = end
                 break
@@ -844,16 +874,118 @@ def verify_mcap_file(path: Path, *, decode: bool = True) -> FileVerification:
             crc_to(end)
             pos = end
         flush()
+        if data_end is None:
+            crc_to(min(pos, stop))
         view.release()
-        if data_end is None and not any('cut' in p[2] for p in pending):
+        if final and data_end is None and not any('cut' in p[2] for p in pending):
             damage(pos, size, f'file cut at byte {size} (no data end, summary or footer)')
-        elif data_end is not None:
+        elif final and data_end is not None:
             problem = check_summary(path, mm)
             if problem:
                 damage(data_end, size, problem)
+    return res, pending, good_chunks, blocks, (dcrc[0], dcrc[1], data_end, stored_crc)
+
+
+def _verify_parallel(path: Path, *, decode: bool, jobs: int) -> FileVerification | None:
+    """See :func:`verify_mcap_file`; None when the file must be walked in one piece."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    schemas: dict[int, _SchemaRec] = {}
+    channels: dict[int, _ChannelRec] = {}
+    with _Mapped(path) as mm:
+        size = len(mm)
+        if check_summary(path, mm) is not None:
+            return None
+        _summary_records(mm, size, schemas, channels)
+        summary_start = _FOOTER.unpack_from(mm, size - 8 - 29 + 9)[0]
+        offsets = []
+        found, _ = _salvage_records(mm[summary_start:size - 8 - 29], complete=True)
+        for op, a, _b in found:
+            if op == OP_CHUNK_INDEX:
+                offsets.append(_U64.unpack_from(mm, summary_start + a + 16)[0])
+    offsets.sort()
+    if len(offsets) < 2 * jobs or offsets[0] < 8:
+        return None
+    cuts = [8] + [offsets[len(offsets) * k // jobs] for k in range(1, jobs)] + [size]
+    parts = list(itertools.pairwise(cuts))
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = [pool.submit(_verify_part, path, decode=decode, start=a, stop=b, schemas=schemas,
+                               channels=channels, final=(k == len(parts) - 1))
+                   for k, (a, b) in enumerate(parts)]
+        results = [f.result() for f in futures]
+    if any(r[1] for r in results):
+        return None                                       # damage: walk it again in one piece
+    res = FileVerification(file=str(path), size=size)
+    blocks: dict[str, list[Any]] = {}
+    good: list[Any] = []
+    crc, covered = 0, 0
+    data_end, stored = None, 0
+    for (part, _, part_good, part_blocks, crc_info), (a, _) in zip(results, parts, strict=True):
+        pcrc, pend, pde, pstored = crc_info
+        res.chunks += part.chunks
+        res.chunks_without_crc += part.chunks_without_crc
+        for topic, n in part.messages.items():
+            res.messages[topic] = res.messages.get(topic, 0) + n
+        res.notes.extend(part.notes)
+        for sensor, arrs in part_blocks.items():
+            blocks.setdefault(sensor, []).extend(arrs)
+        good.extend(part_good)
+        for bound in (part.start_ns, part.end_ns):
+            if bound is not None:
+                res.start_ns = bound if res.start_ns is None else min(res.start_ns, bound)
+                res.end_ns = bound if res.end_ns is None else max(res.end_ns, bound)
+        if a == 8:
+            crc, covered = pcrc, pend
+        elif covered == a:
+            crc, covered = crc32_combine(crc, pcrc, pend - a), pend
+        if pde is not None:
+            data_end, stored = pde, pstored
+    pending: list[Any] = []
+    if data_end is None:
+        return None
+    if stored and covered == data_end and crc != stored:
+        pending.append((8, data_end, 'data-section CRC mismatch outside the chunks (index or metadata '
+                        'records)', None))
     _check_blocks(blocks, res)
-    res.spans.extend(_bound_spans(str(path), pending, good_chunks))
+    res.spans.extend(_bound_spans(str(path), pending, good))
     return res
+
+
+def _gf2_times(mat: list[int], vec: int) -> int:
+    out, i = 0, 0
+    while vec:
+        if vec & 1:
+            out ^= mat[i]
+        vec >>= 1
+        i += 1
+    return out
+
+
+def _gf2_square(mat: list[int]) -> list[int]:
+    return [_gf2_times(mat, mat[n]) for n in range(32)]
+
+
+def crc32_combine(crc1: int, crc2: int, len2: int) -> int:
+    """CRC32 of ``A + B`` from ``crc32(A)``, ``crc32(B)`` and ``len(B)`` (zlib's crc32_combine)."""
+    if len2 <= 0:
+        return crc1
+    odd = [0xEDB88320] + [1 << n for n in range(31)]
+    even = _gf2_square(odd)
+    odd = _gf2_square(even)
+    while True:
+        even = _gf2_square(odd)
+        if len2 & 1:
+            crc1 = _gf2_times(even, crc1)
+        len2 >>= 1
+        if not len2:
+            break
+        odd = _gf2_square(even)
+        if len2 & 1:
+            crc1 = _gf2_times(odd, crc1)
+        len2 >>= 1
+        if not len2:
+            break
+    return crc1 ^ crc2
 
 
 def _plausible_next(mm: Any, pos: int, size: int) -> bool:
@@ -1210,8 +1342,9 @@ def verify_sqlite_file(path: Path, *, decode: bool = True) -> FileVerification:
     return res
 
 
-def verify_bag(bag: str | Path, *, decode: bool = True) -> BagVerification:
-    """Verify a bag directory (or a single ``.mcap``/``.db3`` file).
+def verify_bag(bag: str | Path, *, decode: bool = True, jobs: int = 1) -> BagVerification:
+    """Verify a bag directory (or a single ``.mcap``/``.db3`` file); ``jobs`` processes for a big
+    MCAP file (see :func:`verify_mcap_file`).
 
     Raises
     ------
@@ -1244,8 +1377,10 @@ def verify_bag(bag: str | Path, *, decode: bool = True) -> BagVerification:
     if not files:
         raise BagError(f'{bag}: no .mcap or .db3 file in the bag')
     for f in files:
-        check = verify_sqlite_file if f.suffix == '.db3' else verify_mcap_file
-        fv = check(f, decode=decode)
+        if f.suffix == '.db3':
+            fv = verify_sqlite_file(f, decode=decode)
+        else:
+            fv = verify_mcap_file(f, decode=decode, jobs=jobs)
         out.files.append(fv)
         out.spans.extend(fv.spans)
     starts = [f.start_ns for f in out.files if f.start_ns is not None]
@@ -1282,9 +1417,9 @@ def _check_metadata(bag: Path, meta: dict[str, Any], files: Sequence[Path], out:
                                      f'the files hold {sum(counted.values())}'))
 
 
-def _verify_one(bag: str, decode: bool) -> BagVerification | str:
+def _verify_one(bag: str, decode: bool, jobs: int = 1) -> BagVerification | str:
     try:
-        return verify_bag(bag, decode=decode)
+        return verify_bag(bag, decode=decode, jobs=jobs)
     except BagError as exc:
         return str(exc)
     except Exception as exc:  # one unreadable bag must not hide the others' results
@@ -1319,7 +1454,7 @@ def verify_main(argv: Sequence[str] | None = None) -> int:
     results: dict[str, BagVerification | str] = {}
     if jobs == 1:
         for name in names:
-            results[name] = _verify_one(name, not args.no_decode)
+            results[name] = _verify_one(name, not args.no_decode, args.jobs or os.cpu_count() or 1)
             if bar is not None:
                 bar.update(1)
     else:
