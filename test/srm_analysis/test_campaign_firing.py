@@ -196,3 +196,44 @@ def test_other_topics_that_do_not_decode_leave_the_firing_usable(firings: dict[s
     )
     row = summarise_firing(bad, elevations=())
     assert row['status'] == 'damaged' and 'SampleBlock' in row['reason']
+
+
+def test_an_imported_lab_recording_at_another_rate(tmp_path: Path):
+    """A CSV in bar with a time column in ms at 50 kHz, imported by srm import (not our generator)."""
+    from srm_stand.daq_import import main as import_main
+
+    fs = 50000.0
+    t = np.arange(round(1.6 * fs)) / fs
+    plateau_bar = 95.0
+    p = np.interp(t, [0.0, 0.05, 0.15, 1.35, 1.5, 1.6], [1.0, 1.0, plateau_bar, plateau_bar, 1.0, 1.0])
+    p = p + np.random.default_rng(7).normal(0.0, 0.05, t.size)
+    csv = tmp_path / 'lab.csv'
+    with csv.open('w') as f:
+        f.write('time [ms],p_chamber [bar]\n')
+        f.writelines(f'{1e3 * a:.5f},{b:.4f}\n' for a, b in zip(t, p, strict=True))
+    out = tmp_path / 'lab_bag'
+    args = [
+        str(csv),
+        '-o',
+        str(out),
+        '--motor',
+        'sprm01',
+        '--propellant',
+        'dbp02',
+        '--grain-temperature',
+        '300',
+    ]
+    assert import_main([*args, '-q']) == 0
+    row = summarise_firing(out, elevations=())
+    assert row['status'] == 'ok' and row['verify'] == 'ok', row['reason']
+    assert row['sample_rate'] == pytest.approx(fs) and (row['motor'], row['propellant']) == (
+        'sprm01',
+        'dbp02',
+    )
+    assert row['grain_temperature'] == 300.0 and row['verdict'] == 'STABLE'
+    assert abs(row['plateau_pressure'] / (plateau_bar * 1e5) - 1) < 1e-3
+    level = 0.1 * plateau_bar  # 10 % crossings of the two ramps
+    start = 0.05 + 0.10 * (level - 1.0) / (plateau_bar - 1.0)
+    end = 1.35 + 0.15 * (plateau_bar - level) / (plateau_bar - 1.0)
+    assert abs(row['action_time'] - (end - start)) < 0.004
+    assert math.isnan(row['total_impulse']) and any('no thrust channel' in n for n in row['notes'])

@@ -18,7 +18,9 @@ Quantities (t = 0 at the first pressure sample):
   is the equilibrium pressure **with** the gas-density term,
   ``p^(1-n) = Kn a(T_i) c* (rho_p - p / (R T)_eff)`` (:func:`srm_stand.ballistics.equilibrium_pressure`);
 * **action time** ``action_time`` (s): from the first rise above to the last fall below 10 %
-  of the peak kernel-smoothed pressure (as :func:`srm_stand.ballistics.simulate` defines it);
+  of the peak of the pressure smoothed with a narrower Gaussian (``ACTION_SIGMA``, 5 ms: the
+  ramps are steep; the acoustics are still taken out), as :func:`srm_stand.ballistics.simulate`
+  defines it;
 * **total impulse** ``total_impulse`` (N s): the thrust channel integrated over the record,
   minus its pre-ignition offset;
 * **peak pressure** ``peak_pressure`` (Pa): the largest valid raw sample;
@@ -51,6 +53,7 @@ from srm_analysis.detection import LEVEL_NAMES
 from srm_analysis.pipeline import AnalysisConfig, Analyzer, build_modes, build_reference
 
 __all__ = [
+    'ACTION_SIGMA',
     'STANDARD_ELEVATIONS',
     'STATUS_OK',
     'action_time',
@@ -63,6 +66,8 @@ __all__ = [
 
 #: Launch elevations of the flight ranges, deg (the paper's Figs. 25-26: 45 and 20 deg).
 STANDARD_ELEVATIONS = (45.0, 20.0)
+#: Gaussian kernel (s) of the pressure whose 10 % crossings bound the action time.
+ACTION_SIGMA = 0.005
 #: ``status`` of a usable firing; the others: 'damaged', 'empty', 'not_a_firing', 'error'.
 STATUS_OK = 'ok'
 #: Event fields copied into the row's event list (others with scalar values are kept too).
@@ -445,8 +450,11 @@ def _summarise(
         row['notes'].append(
             f'no steady part: no armed frame {guard:g} s away from the instability events (plateau unknown)'
         )
-    t_s, m_s = _smoothed(ch.samples, fs, cfg.smoothing_sigma)
-    a0, a1 = action_time(t_s, m_s, fraction=ignition_fraction)
+    _, m_s = _smoothed(ch.samples, fs, cfg.smoothing_sigma)
+    # the ramps are steep: a narrower kernel for their crossings (a 20 ms one would move each by
+    # ~5 ms at a kink), still wide enough to take out the acoustics (260 Hz passes e^-33)
+    t_a, m_a = _smoothed(ch.samples, fs, min(cfg.smoothing_sigma, ACTION_SIGMA), step=2.5e-4)
+    a0, a1 = action_time(t_a, m_a, fraction=ignition_fraction)
     row.update(
         action_start=a0,
         action_end=a1,
