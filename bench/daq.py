@@ -109,9 +109,10 @@ class Graph:
         out = {}
         try:
             for child in psutil.Process(self.proc.pid).children(recursive=True):
-                cmd = ' '.join(child.cmdline())
+                cmd = child.cmdline()
+                module = next((c for c in cmd if c.endswith('_node') and '.' in c), '')  # node_boot MODULE
                 for name in ('acquire_node', 'analysis_node', 'recorder_node'):
-                    if name in cmd:
+                    if module.endswith(name):
                         out[name] = child.memory_info().rss / 1e6
         except psutil.Error:
             pass
@@ -169,6 +170,30 @@ def _send(
     }
 
 
+def _wait_recorded(rec: Path, want: int, timeout: float = 180.0) -> None:
+    """Wait until the recording holds ``want`` blocks or its count stopped growing for 5 s."""
+    import yaml
+
+    last, since, end = -1, time.monotonic(), time.monotonic() + timeout
+    while time.monotonic() < end:
+        try:
+            info = yaml.safe_load((rec / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+            n = sum(
+                t['message_count']
+                for t in info['topics_with_message_count']
+                if t['topic_metadata']['name'].endswith('/block')
+            )
+        except (OSError, KeyError, TypeError, yaml.YAMLError):
+            n = -1
+        if n >= want:
+            return
+        if n != last:
+            last, since = n, time.monotonic()
+        elif time.monotonic() - since > 5.0:
+            return
+        time.sleep(0.5)
+
+
 def _recorded_blocks(rec: Path) -> int:
     from srm_stand.bag_io import open_reader
 
@@ -223,7 +248,7 @@ class Probe:
 
 
 def _latency(
-    rows: list[tuple[str, int, int, int]], timing: dict[str, np.ndarray], t0_ns: int, fs: float
+    rows: list[tuple[str, int, int, int]], timing: dict[str, np.ndarray], t0_ns: int, fs: float, block_n: int
 ) -> dict[str, float]:
     """Block-publication to verdict-receipt latencies, s (see the module docstring)."""
     per: dict[str, list[tuple[int, int]]] = {}
@@ -237,7 +262,7 @@ def _latency(
         for centre, recv in items:
             j = np.searchsorted(ns, recv) - 1
             if j >= 0:
-                offsets.append(int(idx[j]) + 1000 - centre)
+                offsets.append(int(idx[j]) + block_n - centre)
     look = int(np.min(offsets)) if offsets else 0
     lat = []
     for sensor, items in per.items():
@@ -261,7 +286,7 @@ def _latency(
     )
 
 
-def graph_run(seconds: float, out: Path) -> dict[str, object]:
+def graph_run(seconds: float, out: Path, block: float = 0.01, frame: float = 0.01) -> dict[str, object]:
     fs, n_ch = 100e3, 8
     port = _port()
     timing_file = out / 'timing.npz'
@@ -269,7 +294,12 @@ def graph_run(seconds: float, out: Path) -> dict[str, object]:
         port,
         out,
         ['--no-flight'],
-        {'timing_file': str(timing_file), 'stats_file': str(out / 'acq.json'), 'idle_timeout': 30.0},
+        {
+            'timing_file': str(timing_file),
+            'stats_file': str(out / 'acq.json'),
+            'idle_timeout': 30.0,
+            'block_duration': block,
+        },
     )
     probe = None
     rss: list[tuple[float, dict[str, float]]] = []
@@ -285,7 +315,8 @@ def graph_run(seconds: float, out: Path) -> dict[str, object]:
                 rss.append((time.monotonic() - t0, g.rss()))
 
         threading.Thread(target=sample, daemon=True).start()
-        sent = _send(f'tcp://127.0.0.1:{port}', n_ch, fs, seconds)
+        sent = _send(f'tcp://127.0.0.1:{port}', n_ch, fs, seconds, frame=frame)
+        _wait_recorded(out / 'rec', sent['samples'] * n_ch // round(block * fs))
         time.sleep(3.0)
         stop.set()
     finally:
@@ -294,7 +325,7 @@ def graph_run(seconds: float, out: Path) -> dict[str, object]:
         rc = g.stop()
     acq = json.loads((out / 'acq.json').read_text())
     timing = dict(np.load(timing_file))
-    lat = _latency(probe.rows if probe else [], timing, sent['t0_ns'], fs)
+    lat = _latency(probe.rows if probe else [], timing, sent['t0_ns'], fs, round(block * fs))
     mem = {}
     if len(rss) >= 4:
         q = max(1, len(rss) // 4)
@@ -325,7 +356,8 @@ def ingest_run(rate: float, n_ch: int, seconds: float, out: Path, block: float) 
         g.wait_ready()
         time.sleep(1.0)
         sent = _send(f'tcp://127.0.0.1:{port}', n_ch, rate, seconds, frame=0.02)
-        time.sleep(2.0)
+        _wait_recorded(out / 'rec', sent['samples'] * n_ch // round(block * rate))
+        time.sleep(1.0)
     finally:
         rc = g.stop()
     acq = json.loads((out / 'acq.json').read_text())
@@ -396,6 +428,9 @@ def udp_run(seconds: float) -> dict[str, object]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--duration', type=float, default=600.0, help='graph run, s (default 600 = 10 min)')
+    ap.add_argument(
+        '--graph-block', type=float, default=0.01, help='block (and frame) length of the graph run, s'
+    )
     ap.add_argument('--ingest-seconds', type=float, default=20.0)
     ap.add_argument('--ingest-block', type=float, default=0.05, help='block_duration of the ingest runs, s')
     ap.add_argument('--udp-seconds', type=float, default=20.0)
@@ -408,19 +443,20 @@ def main() -> int:
         lines += ['', args.note]
     lines += [
         '',
-        f'Command: `python bench/daq.py --duration {args.duration:g} --ingest-seconds '
-        f'{args.ingest_seconds:g} --udp-seconds {args.udp_seconds:g}`.',
+        f'Command: `python bench/daq.py --duration {args.duration:g} --graph-block {args.graph_block:g} '
+        f'--ingest-seconds {args.ingest_seconds:g} --udp-seconds {args.udp_seconds:g}`.',
         '',
     ]
     result: dict[str, object] = {}
     if 'graph' not in args.skip:
-        r = graph_run(args.duration, tmp / 'graph')
+        r = graph_run(args.duration, tmp / 'graph', block=args.graph_block, frame=args.graph_block)
         result['graph'] = r
         a, lat, s = r['acq'], r['latency'], r['sent']
         zero = a['samples'] == s['samples'] * 8 and a['samples_missing'] == 0 and a['frames_lost'] == 0
         lines += [
             '**8 channels x 100 kHz float32, TCP loopback, analysis on all 8 + recorder** '
-            f'({args.duration:g} s{" — shorter than the 10 min target" if args.duration < 600 else ""}):',
+            f'({args.graph_block * 1e3:g} ms blocks, {args.duration:g} s'
+            f'{" — shorter than the 10 min target" if args.duration < 600 else ""}):',
             '',
             '| quantity | value | target |',
             '|---|---|---|',
