@@ -30,6 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--command', choices=('srm', 'python'), default='srm',
                    help="'srm': ./srm demo (with the bootstrap check, as a user types it); "
                    "'python': python -m srm_stand.cli demo")
+    p.add_argument('--note', default='', help='a sentence appended to the section (e.g. the code state)')
     p.add_argument('--no-doc', action='store_true', help='do not write docs/benchmarks.md')
     args = p.parse_args(argv)
     env = domain_env()
@@ -71,7 +72,7 @@ Command: `{shown}`
 | command start -> first `/stand/pressure/block` recorded | {m1} | {ok1} |
 | last `/flight/*` message -> MCAP closed (`metadata.yaml` written) | {m2} | {ok2} |
 | whole command (wall) | {median(walls):.1f} s | {max(walls):.1f} s | |
-""" + (('\nFailed runs:\n' + '\n'.join(f'- {f}' for f in failures) + '\n') if failures else '')
+""" + (f'\n{args.note}\n' if args.note else '') + (('\nFailed runs:\n' + '\n'.join(f'- {f}' for f in failures) + '\n') if failures else '')
     print(body)
     if not args.no_doc:
         update_section('startup', body)
