@@ -72,7 +72,11 @@ Command: `{shown}`
 | command start -> first `/stand/pressure/block` recorded | {m1} | {ok1} |
 | last `/flight/*` message -> MCAP closed (`metadata.yaml` written) | {m2} | {ok2} |
 | whole command (wall) | {median(walls):.1f} s | {max(walls):.1f} s | |
-""" + (f'\n{args.note}\n' if args.note else '') + (('\nFailed runs:\n' + '\n'.join(f'- {f}' for f in failures) + '\n') if failures else '')
+"""
+    if args.note:
+        body += f'\n{args.note}\n'
+    if failures:
+        body += '\nFailed runs:\n' + '\n'.join(f'- {f}' for f in failures) + '\n'
     print(body)
     if not args.no_doc:
         update_section('startup', body)
