@@ -262,3 +262,97 @@ def test_intruder_that_knows_the_server_joins_without_dds_security(lab3: Lab, tm
     received, _ = (int(x) for x in re.findall(r'\d+', last))
     assert received > 0, last
     assert counts['/stand/pressure/block'] > _counts(BAG)['/stand/pressure/block']
+
+
+#: topics whose counts do not depend on timing at rate 0 (the clock, replay status, rosout and
+#: parameter events do)
+_DETERMINISTIC = ('/stand/pressure/block', '/stand/thrust/block', '/stand/pressure', '/stand/thrust',
+                  '/stand/firing', '/analysis/status', '/analysis/events', '/analysis/spectrum',
+                  '/flight/summary')
+
+
+class _Launcher:
+    """``srm run ...`` (optionally inside a namespace); output kept in a log file."""
+
+    def __init__(self, ns: str | None, args: list[str], log: Path, env: dict[str, str]) -> None:
+        cmd = [sys.executable, '-m', 'srm_stand.cli', 'run', *args]
+        self.log = log
+        self.proc = (subprocess.Popen(cmd, stdout=log.open('wb'), stderr=subprocess.STDOUT, env=env)
+                     if ns is None else _in_ns(ns, cmd, log, env))
+
+    def wait_for(self, text: str, timeout: float) -> None:
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            if text in self.log.read_text(errors='replace'):
+                return
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.2)
+        raise AssertionError(f'no {text!r} in {self.log}:\n' + self.log.read_text(errors='replace')[-3000:])
+
+    def stop(self) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+        return self.proc.wait()
+
+
+def _summary(path: Path) -> dict[str, object]:
+    from rclpy.serialization import deserialize_message
+
+    cls = bag_io.message_class('srm_interfaces/msg/FlightSummary')
+    reader = bag_io.open_reader(path)
+    try:
+        raws = [raw for _, _, raw in bag_io.iter_raw(reader, ['/flight/summary'])]
+    finally:
+        reader.close()
+    assert raws, f'{path}: no /flight/summary'
+    msg = deserialize_message(raws[-1], cls)
+    return {f: getattr(msg, f) for f in msg.get_fields_and_field_types() if f != 'header'}
+
+
+def test_full_graph_split_matches_one_host(lab3: Lab, tmp_path: Path) -> None:
+    """Replay + recorder on the stand host, analysis + flight in the control room: the same
+    recorded counts and the same flight summary as the whole graph on one host (local mode)."""
+    if not BAG.exists():
+        pytest.skip(f'{BAG} not generated')
+    (a, b, _), (addr_a, _, _) = lab3.hosts, lab3.addrs
+    base = ['--bag', str(BAG), '--rate', '0']
+    # one host, default local mode
+    one = _Launcher(None, [*base, '--record', str(tmp_path / 'one')], tmp_path / 'one.log', dict(os.environ))
+    try:
+        one.wait_for('replay finished', 180)
+        time.sleep(3.0)
+    finally:
+        one.stop()
+    # split over two namespaces through the discovery server in A
+    env = dict(os.environ)
+    lab = ['--network', 'lab', '--discovery-server', f'{addr_a}:11811']
+    server = _in_ns(a, [sys.executable, '-m', 'srm_stand.cli', 'discovery-server', '--listen', addr_a],
+                    tmp_path / 'ds.log', env)
+    control = stand = None
+    try:
+        time.sleep(1.0)
+        control = _Launcher(b, [*lab, '--no-replay', '--no-record'], tmp_path / 'control.log', env)
+        stand = _Launcher(a, [*lab, *base, '--no-analysis', '--no-flight',
+                              '--record', str(tmp_path / 'split'),
+                              # the barrier also waits for the control room's readiness reports
+                              '--', '-p', 'graph_wait_nodes:=[recorder,analysis_node,flight]'],
+                          tmp_path / 'stand.log', env)
+        stand.wait_for('replay finished', 180)
+        time.sleep(3.0)
+    finally:
+        for launcher in (stand, control):
+            if launcher is not None:
+                launcher.stop()
+        server.send_signal(signal.SIGINT)
+        server.wait(timeout=10)
+    c_one, c_split = _counts(tmp_path / 'one'), _counts(tmp_path / 'split')
+    for topic in _DETERMINISTIC:
+        assert c_split.get(topic) == c_one.get(topic), (topic, c_split.get(topic), c_one.get(topic))
+    assert c_one['/stand/pressure/block'] == _counts(BAG)['/stand/pressure/block']
+    assert c_one.get('/flight/summary'), 'the one-host run has no /flight/summary (a flight node problem)'
+    assert _summary(tmp_path / 'split') == _summary(tmp_path / 'one')
