@@ -217,13 +217,17 @@ class GraphNode(Node):
             self._publish_readiness()
             self.write_graph_stats()
 
-    def write_graph_stats(self) -> None:
-        """Write the counts, results and problems to ``graph_stats_file`` (if set)."""
+    def write_graph_stats(self, *, final: bool = False) -> None:
+        """Write the counts, results and problems to ``graph_stats_file`` (if set).
+
+        ``final``: written at exit, after every subscriber acknowledged what we published
+        (the launcher may stop the recorder then).
+        """
         if not self._stats_file:
             return
         data = {'node': self.get_name(), 'published': self.published_counts(),
                 'consumed': dict(self.consumed), 'results': self.results,
-                'problems': list(self.problems), 'done': self.graph_done,
+                'problems': list(self.problems), 'done': self.graph_done, 'final': final,
                 'time': time.time()}
         path = Path(self._stats_file)
         tmp = path.with_suffix('.tmp')
@@ -345,7 +349,7 @@ def run_node(factory: Callable[[], GraphNode], *, name: str, ros_args: Sequence[
                         node.flush_publishers()
                 finally:
                     try:
-                        node.write_graph_stats()
+                        node.write_graph_stats(final=True)
                     finally:
                         node.destroy_node()
             rclpy.try_shutdown()

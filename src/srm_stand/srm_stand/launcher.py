@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
+import math
 import os
 import shutil
 import signal
@@ -23,7 +24,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -129,16 +130,21 @@ class Graph:
         """Exit codes of the nodes that have exited."""
         return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
 
-    def stop(self, names: Sequence[str] | None = None) -> dict[str, int]:
+    def stop(self, names: Sequence[str] | None = None,
+             finished: Callable[[str], bool] | None = None) -> dict[str, int]:
         """Stop the nodes, the recorder last: SIGINT, then SIGTERM, then SIGKILL; returns exit codes.
 
         Every node but the recorder is signalled at once (in :data:`STOP_ORDER`) and waited
-        for; the recorder is stopped only when they have all exited, so it records
-        everything they published up to their last message.
+        for; the recorder is stopped only when they have all exited (or ``finished(name)``
+        says a node has published its last message and seen it acknowledged), so it records
+        everything they published.
         """
         codes: dict[str, int] = {}
         order = [n for n in STOP_ORDER if n in self.procs] + [n for n in self.procs if n not in STOP_ORDER]
         order = [n for n in order if names is None or n in names]
+        def done(name: str) -> bool:
+            return self.procs[name].poll() is not None or (finished is not None and finished(name))
+
         for stage in ([n for n in order if n != 'recorder'], [n for n in order if n == 'recorder']):
             running = [n for n in stage if self.procs[n].poll() is None]
             self.expected_exit.update(running)
@@ -148,17 +154,24 @@ class Graph:
                     break
                 for name in running:
                     self.procs[name].send_signal(sig)
-                t_end = None if timeout is None else time.monotonic() + timeout
-                for name in running:
-                    try:
-                        left = None if t_end is None else max(0.0, t_end - time.monotonic())
-                        self.procs[name].wait(timeout=left)
-                    except subprocess.TimeoutExpired:
-                        self.say(f'{name} did not stop after {signal.Signals(sig).name} in {timeout:g} s')
-                running = [n for n in running if self.procs[n].poll() is None]
-            for name in stage:
-                codes[name] = self.procs[name].wait()
+                t_end = math.inf if timeout is None else time.monotonic() + timeout
+                while running and time.monotonic() < t_end:
+                    running = [n for n in running if not done(n)]
+                    time.sleep(0.01)
+                if running:
+                    self.say(f'{", ".join(running)} did not stop after {signal.Signals(sig).name} '
+                             f'in {timeout:g} s')
+        for name in order:  # the nodes that had finished exit meanwhile
+            codes[name] = self._reap(name)
         return codes
+
+    def _reap(self, name: str) -> int:
+        proc = self.procs[name]
+        try:
+            return proc.wait(timeout=SIGINT_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            return proc.wait()
 
     def join_output(self) -> None:
         """Wait until every node's output has been printed."""
@@ -201,8 +214,22 @@ def _resolve_bag(bag: str) -> Path:
 
 
 def bag_topics(bag: str | Path) -> dict[str, str]:
-    """Topic -> type of the topics of a bag that hold messages ({} if it cannot be read)."""
-    from srm_stand.bag_io import normalize_type, open_reader
+    """Topic -> type of the topics of a bag that hold messages ({} if it cannot be read).
+
+    Read from the bag's ``metadata.yaml`` when it has one (fast: no storage plugin).
+    """
+    from srm_stand.bag_io import normalize_type
+
+    meta = Path(bag) / 'metadata.yaml'
+    try:
+        import yaml
+
+        info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+        return {t['topic_metadata']['name']: normalize_type(t['topic_metadata']['type'])
+                for t in info['topics_with_message_count'] if t.get('message_count')}
+    except (OSError, KeyError, TypeError, ValueError, ImportError):
+        pass  # no or odd metadata: ask the reader
+    from srm_stand.bag_io import open_reader
 
     try:
         reader = open_reader(bag)
@@ -418,6 +445,16 @@ class _StopSignals:
             signal.signal(s, h)
 
 
+def _stats_final(stats_dir: Path | None, name: str) -> bool:
+    """True once node ``name`` has written its final statistics (everything it published acknowledged)."""
+    if stats_dir is None:
+        return False
+    try:
+        return bool(json.loads((stats_dir / f'{name}.json').read_text()).get('final'))
+    except (OSError, ValueError):
+        return False
+
+
 def _workers_done(graph: Graph, stats_dir: Path | None) -> bool:
     """True when every analysis/flight node of the graph has said it is done (its statistics)."""
     if stats_dir is None:
@@ -472,7 +509,8 @@ def _run_graph(graph: Graph, stop: _StopSignals, *, stop_after_replay: float | N
         if stop.is_set():
             graph.say(f'{stop.name}: stopping the nodes (recorder last)')
     finally:
-        codes = graph.stop()  # a second signal only sets the flag again: the stop completes
+        # a second signal only sets the flag again: the stop completes
+        codes = graph.stop(finished=lambda name: _stats_final(stats_dir, name))
         graph.join_output()
     bad = {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT, 130) and n in graph.expected_exit
            and c != -signal.SIGTERM}

@@ -67,7 +67,12 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr, flush=True)
         return IMPORT_FAILED
     sys.argv = [module_name, *rest]
-    return int(module.main(rest) or 0)
+    rc = int(module.main(rest) or 0)
+    # The node has shut down (rclpy, bag closed): skip the interpreter's slow teardown of
+    # numpy/scipy/rclpy modules, which only delays the stop of the graph.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(rc)
 
 
 if __name__ == '__main__':
