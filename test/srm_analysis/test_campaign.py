@@ -122,6 +122,13 @@ def test_dask_local_cluster_gives_the_local_result(tree: dict[str, Path]):
     ok = [r for r in here if r['status'] == 'ok']
     assert len(ok) == 3 and all(r['range_20deg'] > 1000 for r in ok)
     assert _canonical(dask) == _canonical(here)
+    # an existing cluster, by its scheduler address (what --dask tcp://host:8786 does)
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, host='127.0.0.1', dashboard_address=None) as cluster:
+        remote = run_campaign(bags, dask=cluster.scheduler_address, options={'elevations': ()})
+    assert cluster.scheduler_address.startswith('tcp://127.0.0.1:')
+    assert _canonical(remote) == _canonical(run_campaign(bags, workers=1, options={'elevations': ()}))
 
 
 def test_progress_bar_on_a_terminal_only(tree: dict[str, Path], tmp_path: Path):
