@@ -170,9 +170,14 @@ class _Run:
 
 
 def _user_shell_env() -> dict[str, str]:
-    """The environment of a user's shell after ``source tools/env.sh`` (as the tests have it),
-    with the ROS_DOMAIN_ID of this test run."""
-    return os.environ.copy()
+    """A user's shell that knows nothing of the project's profile: rmw's LOCALHOST range and no
+    FASTRTPS_DEFAULT_PROFILES_FILE (what ``tools/env.sh`` exported before this mode existed).
+    The launcher and the nodes must bring the local mode themselves."""
+    env = os.environ.copy()
+    env.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
+    env.pop('SRM_NETWORK', None)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    return env
 
 
 @pytest.mark.ros
@@ -182,16 +187,17 @@ def test_default_graph_listens_on_loopback_only(tmp_path: Path) -> None:
     bag = REPO / 'bags' / 'sprm01_288K_nominal'
     if not bag.exists():
         pytest.skip(f'{bag} not generated')
+    extra = os.environ.get('SRM_TEST_NETWORK_RUN_ARGS', '').split()  # e.g. --no-analysis while debugging
     run = _Run(['--bag', str(bag), '--record', str(tmp_path / 'rec'), '--foxglove', '--foxglove-port', '0',
-                '--', '-p', 'loop:=true'], _user_shell_env())
+                *extra, '--', '-p', 'loop:=true'], _user_shell_env())
     seen: dict[str, set[network.SocketEntry]] = {}
     try:
         t_end = time.monotonic() + 60
-        while time.monotonic() < t_end and run.proc.poll() is None and len(run.pids()) < 5:
+        while time.monotonic() < t_end and run.proc.poll() is None and len(run.pids()) < 5 - len(extra):
             time.sleep(0.2)
         time.sleep(5.0)  # rclpy up, discovery done, blocks flowing
         pids = run.pids()
-        assert len(pids) >= 5, '\n'.join(run.lines)
+        assert len(pids) >= 5 - len(extra), '\n'.join(run.lines)
         for _ in range(3):
             for name, pid in pids.items():
                 try:
@@ -208,8 +214,9 @@ def test_default_graph_listens_on_loopback_only(tmp_path: Path) -> None:
         assert udp, f'{name} has no UDP socket: the check would not see DDS'
         outside = sorted(f'{e.protocol} {e.address}:{e.port} {e.state}' for e in entries if not e.loopback)
         assert not outside, f'{name} has sockets beyond loopback: {outside}'
-    assert set(seen) >= {'srm_stand.replay_node', 'srm_stand.recorder_node', 'srm_analysis.analysis_node',
-                         'srm_flight.flight_node', 'srm_stand.foxglove_bridge_node'}
+    if not extra:
+        assert set(seen) >= {'srm_stand.replay_node', 'srm_stand.recorder_node', 'srm_analysis.analysis_node',
+                             'srm_flight.flight_node', 'srm_stand.foxglove_bridge_node'}
 
 
 # ---------------------------------------------------------------------------------------------
