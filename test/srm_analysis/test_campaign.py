@@ -53,6 +53,19 @@ def test_discovery(tree: dict[str, Path]):
     assert report_dir_name(tree['moved'], [tree['root']]) == f'summer__day2__{tree["moved"].name}'
 
 
+def test_reports_of_same_named_firings_do_not_collide(tree: dict[str, Path], tmp_path: Path):
+    for lab in ('a', 'b'):
+        shutil.copytree(tree['first'], tmp_path / lab / 'firing')
+    out = tmp_path / 'out'
+    assert main([str(tmp_path / 'a'), str(tmp_path / 'b'), '-o', str(out), '-q', '--elevations', 'none']) == 0
+    rows = json.loads((out / 'campaign.json').read_text())['firings']
+    assert sorted(r['report'] for r in rows) == [
+        'reports/firing/report.html',
+        'reports/firing__2/report.html',
+    ]
+    assert all((out / r['report']).is_file() for r in rows)
+
+
 def _canonical(rows: list[dict]) -> str:
     def fix(v):
         if isinstance(v, float) and math.isnan(v):

@@ -408,8 +408,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         with _Runner(workers=args.workers, dask=args.dask) as runner:
             rows = run_campaign(bags, options={'elevations': elevations}, progress=show, runner=runner)
             roots = [Path(p) for p in args.paths]
+            used: set[str] = set()
             for r in rows:
-                r['report_dir'] = report_dir_name(Path(r['bag']), roots)
+                name = base = report_dir_name(Path(r['bag']), roots)
+                k = 1
+                while name in used:  # the same relative path under two arguments
+                    k += 1
+                    name = f'{base}__{k}'
+                used.add(name)
+                r['report_dir'] = name
             t_summary = time.perf_counter() - t0
             if not args.no_reports:
                 first = elevations[0] if elevations else None
