@@ -499,6 +499,7 @@ def _simulate_inputs(
     from srm_flight.trajectory import Flight
 
     f = Flight(rocket, table, elevation_deg=el, inputs=inp, wind_profile=spec.wind_profile, probe=False)
+    f.advance(table.cutoff)
     return f.finish(t_burnout=table.cutoff)
 
 
