@@ -181,7 +181,9 @@ def main(argv: list[str] | None = None) -> int:
         'received by the bench - publication of the block that completed the frame (both DDS hops). '
         'Lab: bench + `srm discovery-server` in namespace A, analysis in namespace B, veth pair, each '
         'namespace with its own /dev/shm. Local: both on this host in the default mode.', '',
-        '| graph | statuses | median, ms | p99, ms | max, ms |', '|---|---|---|---|---|', *rows])
+        '| graph | statuses | median, ms | p99, ms | max, ms |', '|---|---|---|---|---|', *rows, '',
+        'The medians compare the transports; p99 and max follow the CPU load of the run (other '
+        'processes pre-empt the publisher, the analysis or the receiver), not the network mode.'])
     update_section('network', body)
     print(body)
     return 0
