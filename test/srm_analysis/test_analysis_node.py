@@ -242,3 +242,58 @@ def test_absurd_parameter_is_one_line_error(tmp_path):
     node.stop()
     assert code != 0
     assert 'hysteresis' in node.log_path.read_text()
+
+
+def _replay_finished(harness: Harness, blocks: int) -> None:
+    m = harness.types[2]()
+    m.state = harness.types[2].STATE_FINISHED
+    m.topic_names, m.topic_counts = ['/stand/pressure/block'], [blocks]
+    harness.pub_replay.publish(m)
+
+
+def test_gap_and_missing_blocks_make_the_analysis_incomplete(harness, tmp_path):
+    """Issue 9: the node checks first_index continuity and the replay's own block count."""
+    ch = channel(duration=0.6)
+    bag = write_canonical_bag(tmp_path / 'gap', [ch])
+    stats = tmp_path / 'analysis.json'
+    node = start_node(MODULE, '-p', 'reference:=none', '-p', f'graph_stats_file:={stats}', log_dir=tmp_path)
+    try:
+        harness.wait_matched()
+        blocks = list(iter_pressure_blocks(bag))
+        sent = harness.send_blocks(blocks[:20] + blocks[25:50])  # 5 blocks (1000 samples) left out
+        _replay_finished(harness, sent + 3)  # and the replay says it published 3 more than we sent
+        t_end = time.monotonic() + 20
+        while time.monotonic() < t_end and not (stats.exists() and json.loads(stats.read_text())['done']):
+            harness.spin(0.1)
+    finally:
+        code = node.stop()
+    assert code == 0, node.log_path.read_text()
+    data = json.loads(stats.read_text())
+    gap_at = blocks[20].first_index
+    assert data['done'] and data['final'] and data['consumed']['/stand/pressure/block'] == sent
+    assert data['problems'] == [
+        f'p_head: gap of {blocks[25].first_index - gap_at} samples in the pressure blocks at index {gap_at}: '
+        'the analysis is INCOMPLETE',
+        f'/stand/pressure/block: received {sent} of the {sent + 3} blocks the replay published: '
+        'the analysis is INCOMPLETE']
+    assert data['results']['complete'] is False
+    assert 'the analysis is INCOMPLETE' in node.log_path.read_text()
+
+
+def test_complete_stream_is_complete(harness, tmp_path):
+    ch = channel(duration=0.4)
+    bag = write_canonical_bag(tmp_path / 'whole', [ch])
+    stats = tmp_path / 'analysis.json'
+    node = start_node(MODULE, '-p', 'reference:=none', '-p', f'graph_stats_file:={stats}', log_dir=tmp_path)
+    try:
+        harness.wait_matched()
+        sent = harness.send_blocks(iter_pressure_blocks(bag))
+        _replay_finished(harness, sent)
+        t_end = time.monotonic() + 20
+        while time.monotonic() < t_end and not (stats.exists() and json.loads(stats.read_text())['done']):
+            harness.spin(0.1)
+    finally:
+        assert node.stop() == 0
+    data = json.loads(stats.read_text())
+    assert data['problems'] == [] and data['results'] == {'blocks': sent, 'complete': True}
+    assert data['published']['/analysis/status'] > 0
