@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import datetime as dt
 import os
+import re
 import shutil
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -271,3 +273,37 @@ def test_node_refuses_to_start_unprotected(keystore: Path, tmp_path: Path) -> No
     assert (
         "REFUSED error creating node: This Fast DDS version doesn't have the security libraries" in res.stdout
     )
+
+
+def _srm_run(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess[str]:
+    bag = Path(__file__).resolve().parents[2] / 'bags' / 'sprm01_288K_nominal'
+    return subprocess.run([sys.executable, '-m', 'srm_stand.cli', 'run', '--bag', str(bag), '--no-record',
+                           *args], check=False, capture_output=True, text=True, env=env, timeout=120)
+
+
+def test_srm_run_checks_before_any_node_starts(keystore: Path, tmp_path: Path) -> None:
+    """srm run --security / --network lab with bad input: one line naming the file or address,
+    exit 2, and not a single node started."""
+    env = dict(os.environ, ROS_DOMAIN_ID='43')
+    res = _srm_run('--security', str(keystore), env=env)
+    assert res.returncode == 2 and 'started' not in res.stdout
+    assert res.stderr.strip().startswith('srm run: error: ') and len(res.stderr.strip().splitlines()) == 1
+    assert res.stderr.strip().endswith('not ROS_DOMAIN_ID=43 (create the keystore with --domain 43)')
+    # the keystore lacks the flight and recorder enclaves
+    env['ROS_DOMAIN_ID'] = str(DOMAIN)
+    res = _srm_run('--security', str(keystore), '--no-analysis', env=env)
+    assert res.returncode == 2 and 'started' not in res.stdout
+    assert re.fullmatch(r'srm run: error: .*enclaves/srm/flight: no such enclave '
+                        r'\(srm security create-enclave .* /srm/flight\)', res.stderr.strip())
+    # a complete keystore: refused for the missing plugins (or accepted where they exist)
+    if not security.fastdds_has_security()[0]:
+        res = _srm_run('--security', str(keystore), '--no-analysis', '--no-flight', env=env)
+        assert res.returncode == 2 and 'started' not in res.stdout
+        assert res.stderr.strip().endswith('refusing to start unprotected (docs/network.md)')
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(('127.0.0.1', 0))
+        port = s.getsockname()[1]
+    res = _srm_run('--network', 'lab', '--discovery-server', f'127.0.0.1:{port}', env=env)
+    assert res.returncode == 2 and 'started' not in res.stdout
+    assert res.stderr.strip() == (f'srm run: error: discovery server 127.0.0.1:{port}: nothing listens there '
+                                  f'(start it with srm discovery-server --listen 127.0.0.1 --port {port})')
