@@ -298,3 +298,141 @@ def test_triggered_session_three_bags_reports_and_a_counted_gap(tmp_path: Path) 
     diags = _messages(Path(s[1]['bag']), '/diagnostics')
     assert len(diags) == 2 and {d.status[0].values[0].value for d in diags} == {'200'}
     assert 'acquired' in acq.text and 'INCOMPLETE' in acq.text
+
+
+class Listener:
+    """A node in the test process collecting what the acquisition node publishes."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        rclpy.init()
+        self.node = rclpy.create_node('acquire_test_listener')
+        self.ex = SingleThreadedExecutor()
+        self.ex.add_node(self.node)
+        self.got: dict[str, list[Any]] = {}
+        self._stop = False
+        self._t = threading.Thread(target=self._spin, daemon=True)
+        self._t.start()
+
+    def _spin(self) -> None:
+        while not self._stop:
+            self.ex.spin_once(timeout_sec=0.05)
+
+    def listen(self, topic: str, msg_type: Any) -> None:
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        self.got[topic] = []
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL)
+        self.node.create_subscription(msg_type, topic, self.got[topic].append, qos)
+
+    def call(self, name: str) -> Any:
+        from std_srvs.srv import Trigger
+
+        client = self.node.create_client(Trigger, name)
+        assert client.wait_for_service(timeout_sec=20), f'service {name} not available'
+        future = client.call_async(Trigger.Request())
+        end = time.monotonic() + 10
+        while not future.done() and time.monotonic() < end:
+            time.sleep(0.01)
+        assert future.done(), f'{name} did not answer'
+        return future.result()
+
+    def close(self) -> None:
+        import rclpy
+
+        self._stop = True
+        self._t.join()
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def test_several_channels_manual_recording_and_gap_diagnostics(tmp_path: Path) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from ros_util import start_node
+    from sensor_msgs.msg import FluidPressure
+
+    from srm_interfaces.msg import SampleBlock
+    from srm_stand.daq import ChannelSpec, DaqSender
+
+    port = _free_port()
+    node = start_node(
+        'srm_stand.acquire_node',
+        '-p',
+        f'source:=tcp://127.0.0.1:{port}',
+        '-p',
+        f'output:={tmp_path / "manual"}',
+        '-p',
+        'report:=false',
+        '-p',
+        'wait_for_subscribers:=1',
+        log_dir=tmp_path,
+    )
+    lis = Listener()
+    fs = 10_000.0
+    chans = [
+        ChannelSpec('p_head', 'pressure', 'Pa', fs, dtype='float32', frame_id='head_end'),
+        ChannelSpec('p_aft', 'pressure', 'Pa', fs, dtype='int32', scale=10.0, offset=1e5),
+        ChannelSpec('acc_x', 'acceleration', 'm/s^2', fs / 2, dtype='int16', scale=0.01),
+    ]
+    try:
+        for topic, typ in (
+            ('/stand/pressure/block', SampleBlock),
+            ('/stand/acceleration/block', SampleBlock),
+            ('/stand/pressure', FluidPressure),
+            ('/diagnostics', DiagnosticArray),
+        ):
+            lis.listen(topic, typ)
+        tx = DaqSender(f'tcp://127.0.0.1:{port}', chans, connect_timeout=60, scenario='T5')
+
+        def frame(k: int, send: bool = True) -> None:
+            i = np.arange(k * 100, (k + 1) * 100)
+            tx.send({'p_head': 2e6 + i, 'p_aft': i, 'acc_x': np.arange(k * 50, (k + 1) * 50)}, transmit=send)
+
+        for k in range(20):
+            frame(k)
+        end = time.monotonic() + 30
+        while time.monotonic() < end and len(lis.got['/stand/pressure/block']) < 20:
+            time.sleep(0.05)
+        assert lis.call('/stand/acquire/start').success
+        for k in range(20, 40):
+            frame(k, send=k != 30)  # frame 30 lost on the way
+        time.sleep(1.0)
+        stop = lis.call('/stand/acquire/stop')
+        assert stop.success and stop.message.startswith('stopped')
+        assert not lis.call('/stand/acquire/stop').success
+        tx.close()
+        end = time.monotonic() + 20
+        while time.monotonic() < end and len(lis.got['/stand/acceleration/block']) < 19:
+            time.sleep(0.05)
+    finally:
+        lis.close()
+        rc = node.stop()
+    assert rc == 4, node.log()  # a frame was lost: the acquisition is incomplete
+    blocks = lis.got['/stand/pressure/block']
+    p_aft = np.concatenate([b.samples for b in blocks if b.sensor_id == 'p_aft'])
+    np.testing.assert_array_equal(p_aft, 10.0 * np.delete(np.arange(4000), np.s_[3000:3100]) + 1e5)
+    assert {b.header.frame_id for b in blocks if b.sensor_id == 'p_head'} == {'head_end'}
+    acc = lis.got['/stand/acceleration/block']
+    assert acc and acc[0].unit == 'm/s^2' and acc[0].sample_rate == fs / 2
+    np.testing.assert_allclose(
+        np.concatenate([b.samples for b in acc]), 0.01 * np.delete(np.arange(2000), np.s_[1500:1550])
+    )
+    means = [m.fluid_pressure for m in lis.got['/stand/pressure']]
+    assert means and min(means) >= 2e6  # decimated from p_head (the first pressure channel) only
+    gaps = [
+        s
+        for d in lis.got['/diagnostics']
+        for s in d.status
+        if s.name.startswith('srm_acquire: ') and s.name != 'srm_acquire: source'
+    ]
+    assert {s.name for s in gaps} == {'srm_acquire: p_head', 'srm_acquire: p_aft', 'srm_acquire: acc_x'}
+    assert {s.values[0].value for s in gaps if s.name.endswith('p_head')} == {'100'}
+    bags = [p for p in (tmp_path / 'manual').iterdir() if p.is_dir()]
+    assert len(bags) == 1
+    summary = json.loads(bags[0].with_name(bags[0].name + '.json').read_text())
+    assert (
+        summary['reason'] == 'manual' and not summary['complete'] and summary['samples_missing'] == 200 + 50
+    )
+    assert read_channels(bags[0])['p_aft'].gaps == [(3000, 100)]
