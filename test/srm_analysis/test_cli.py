@@ -94,7 +94,11 @@ def test_a_bag_without_pressure_blocks_is_an_error(tmp_path, capsys):
     assert analyze_main([str(path)]) == 1
     err = capsys.readouterr().err.strip()
     assert err.count('\n') == 0
-    pattern = r'^srm analyze: \S*thrust_only: no srm_interfaces/msg/SampleBlock on /stand/pressure/block$'
+    pattern = (
+        r'^srm analyze: \S*thrust_only: no pressure topic \(no srm_interfaces/msg/SampleBlock on '
+        r'/stand/pressure/block, no FluidPressure, Float64MultiArray, Float32MultiArray or Float64 topic\); '
+        r'topics: /stand/thrust/block \[srm_interfaces/msg/SampleBlock\]$'
+    )
     assert re.search(pattern, err), err
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import os
 import shutil
 from pathlib import Path
@@ -158,6 +159,15 @@ def _recorded_run(path: Path) -> Path:
             flags=0,
             frames=4,
             close_reason='level',
+            edge_method='envelope',
+            edge_threshold=0.02,
+            detect_start=0.88,
+            detect_end=1.15,
+            growth_rate=80.0,
+            decay_rate=60.0,
+            limit_amplitude_ratio=0.03,
+            frequency_drift=0.0,
+            mode_kind='unidentified',
         )
         w.write(c_ev, ch.t0_ns + 1_100_000_000, ts.serialize_cdr(ev, 'srm_interfaces/msg/InstabilityEvent'))
         c_fl = w.add_connection('/flight/state', 'srm_interfaces/msg/FlightState', typestore=ts)
@@ -179,29 +189,38 @@ def _recorded_run(path: Path) -> Path:
             )
             w.write(c_fl, ch.t0_ns + round(t * 1e9), ts.serialize_cdr(msg, 'srm_interfaces/msg/FlightState'))
         c_sum = w.add_connection('/flight/summary', 'srm_interfaces/msg/FlightSummary', typestore=ts)
-        summ = T['srm_interfaces/msg/FlightSummary'](
-            header=header(2.0),
-            elevation=0.785,
-            range=1000.0,
-            apogee=127.0,
-            burnout_speed=300.0,
-            burnout_time=1.5,
-            max_alpha=0.01,
-            flight_time=10.0,
-            rail_exit_speed=30.0,
-            rail_exit_time=0.1,
-            total_impulse=1e4,
-            statically_stable=True,
-            has_reference=True,
-            d_range=-80.0,
-            d_apogee=0.0,
-            d_burnout_speed=0.0,
-            d_max_alpha=0.0,
-            d_flight_time=0.0,
-            d_rail_exit_speed=0.0,
-            rocket='r127',
-            thrust_source='/stand/thrust',
-            reference_source='nominal',
+        summary_type = T['srm_interfaces/msg/FlightSummary']
+        # fields appended to FlightSummary since (status, periods, dispersion): zero values
+        zero = {'float': 0.0, 'int': 0, 'bool': False, 'str': ''}
+        later = {f.name: zero[f.type] for f in dataclasses.fields(summary_type) if f.type in zero}
+        summ = summary_type(
+            **{
+                **later,
+                **dict(
+                    header=header(2.0),
+                    elevation=0.785,
+                    range=1000.0,
+                    apogee=127.0,
+                    burnout_speed=300.0,
+                    burnout_time=1.5,
+                    max_alpha=0.01,
+                    flight_time=10.0,
+                    rail_exit_speed=30.0,
+                    rail_exit_time=0.1,
+                    total_impulse=1e4,
+                    statically_stable=True,
+                    has_reference=True,
+                    d_range=-80.0,
+                    d_apogee=0.0,
+                    d_burnout_speed=0.0,
+                    d_max_alpha=0.0,
+                    d_flight_time=0.0,
+                    d_rail_exit_speed=0.0,
+                    rocket='r127',
+                    thrust_source='/stand/thrust',
+                    reference_source='nominal',
+                ),
+            }
         )
         w.write(c_sum, ch.t0_ns + 2_000_000_000, ts.serialize_cdr(summ, 'srm_interfaces/msg/FlightSummary'))
     return path
@@ -268,7 +287,10 @@ def test_errors(tmp_path: Path, capsys):
             )
         ],
     )
-    with pytest.raises(ReportError, match='thrust_only: no pressure channel on /stand/pressure/block'):
+    with pytest.raises(
+        ReportError,
+        match=r'thrust_only: no FluidPressure, .* and no pressure channel on /stand/pressure/block$',
+    ):
         load_run(thrust_only)
 
 
@@ -290,8 +312,10 @@ def test_no_response_operating_point_for_a_run_that_never_burned(tmp_path: Path)
 
 
 # CI installs Chromium (.ci/run): there a missing browser is a failure, not a skip.
-@pytest.mark.skipif(chromium_path() is None and not os.environ.get('CI'),
-                    reason='chromium not installed (apt-get install chromium)')
+@pytest.mark.skipif(
+    chromium_path() is None and not os.environ.get('CI'),
+    reason='chromium not installed (apt-get install chromium)',
+)
 @pytest.mark.timeout(120)
 def test_page_renders_in_headless_chromium(raw_report: Path, tmp_path: Path):
     # the checker itself must see a broken figure and a console error

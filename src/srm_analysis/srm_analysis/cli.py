@@ -88,9 +88,17 @@ class _Chunk:
 
 
 def iter_pressure_blocks(
-    path: str | Path, *, on_count: Callable[[int], None] | None = None, damaged: list[Any] | None = None
+    path: str | Path,
+    *,
+    on_count: Callable[[int], None] | None = None,
+    damaged: list[Any] | None = None,
+    **source: Any,
 ) -> Iterator[Any]:
-    """SampleBlocks of ``/stand/pressure/block`` in log-time order (``srm_stand.bag_io.Block``).
+    """Pressure blocks of a bag in log-time order (``srm_stand.bag_io.Block``): the canonical
+    SampleBlocks of ``/stand/pressure/block``, or standard messages (FluidPressure,
+    Float64/Float32MultiArray, Float64) through
+    :func:`srm_stand.pressure_sources.iter_pressure_blocks` (``source``: its ``topic``,
+    ``sample_rate``, ``unit``, ``on_source``).
 
     ``on_count`` is called once with the number of such messages the bag's index announces
     (for a progress bar) before the first block. Damaged data raises
@@ -98,9 +106,9 @@ def iter_pressure_blocks(
     damaged chunk is skipped and its span appended: the stream continues with a jump in
     ``first_index``, a gap at which the analysis restarts its window.
     """
-    from srm_stand.bag_io import PRESSURE_BLOCK_TOPIC, iter_blocks
+    from srm_stand.pressure_sources import iter_pressure_blocks as blocks
 
-    return iter_blocks(path, topic=PRESSURE_BLOCK_TOPIC, on_count=on_count, damaged=damaged)
+    return blocks(path, on_count=on_count, damaged=damaged, **source)
 
 
 def _coalesce(
@@ -167,6 +175,9 @@ def analyze_bag(
     chunk: float | None = None,
     progress: bool = False,
     skip_damaged: bool = False,
+    topic: str | None = None,
+    sample_rate: float | None = None,
+    unit: str = 'Pa',
 ) -> dict[str, Any]:
     """Summary of the analysis of one bag (see :meth:`Analyzer.summary`), plus notes and firing.
 
@@ -216,7 +227,25 @@ def analyze_bag(
                 bar.update(1)
             yield b
 
-    blocks = counted(iter_pressure_blocks(path, on_count=start_bar, damaged=damaged))
+    source_text: list[str] = []
+
+    def on_source(src: Any, how: str) -> None:
+        if not src.canonical:
+            source_text.append(f'{src.topic} [{src.msgtype}] ({src.reason}; sample rate from {how})')
+            if src.msgtype != 'sensor_msgs/msg/FluidPressure':
+                notices.append(f'{src.topic}: {src.msgtype} carries no unit: read as {unit} (--unit)')
+
+    blocks = counted(
+        iter_pressure_blocks(
+            path,
+            on_count=start_bar,
+            damaged=damaged,
+            topic=topic,
+            sample_rate=sample_rate,
+            unit=unit,
+            on_source=on_source,
+        )
+    )
     seconds = 64 * cfg.hop_duration if chunk is None else chunk  # None: 64 hops (3.28 s)
     if seconds > 0:
         blocks = _coalesce(blocks, seconds=seconds, valid=(cfg.valid_min, cfg.valid_max))
@@ -235,6 +264,7 @@ def analyze_bag(
     analyzer.finish('end_of_data')
     summary = analyzer.summary()
     summary['bag'] = str(path)
+    summary['source'] = source_text[0] if source_text else ''
     summary['firing'] = (
         None
         if firing is None
@@ -527,6 +557,16 @@ def analyze_main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--motor', default='')
     parser.add_argument('--propellant', default='')
     parser.add_argument('--grain-temperature', type=float, default=math.nan, help='K')
+    parser.add_argument('--topic', help='pressure topic (default: the only pressure-like one)')
+    parser.add_argument(
+        '--sample-rate',
+        type=float,
+        default=None,
+        help='Hz, for standard-message topics (default: from stamps)',
+    )
+    parser.add_argument(
+        '--unit', default='Pa', help='unit of std_msgs Float64/MultiArray pressure (Pa, kPa, MPa, bar, psi)'
+    )
     parser.add_argument(
         '--chunk',
         type=float,
@@ -569,6 +609,9 @@ def analyze_main(argv: Sequence[str] | None = None) -> int:
                 else _convert('grain_temperature', params.get('grain_temperature', math.nan), float)
             ),
             'chunk': args.chunk,
+            'topic': args.topic,
+            'sample_rate': args.sample_rate,
+            'unit': args.unit,
             'skip_damaged': args.skip_damaged,
         }
         bags = expand_bags(args.bags)

@@ -149,7 +149,8 @@ class RunData:
 
 
 def _is_bag(path: Path) -> bool:
-    return path.is_dir() and (
+    # hidden directories (a killed import's '.NAME.importing-PID') are never runs
+    return path.is_dir() and not path.name.startswith('.') and (
         (path / 'metadata.yaml').is_file() or any(path.glob('*.mcap')) or any(path.glob('*.db3'))
     )
 
@@ -199,7 +200,30 @@ def load_run(path: str | Path, *, skip_damaged: bool = False) -> RunData:
     run = RunData(path=path)
     damaged: list[Any] | None = [] if skip_damaged else None
     try:
-        run.channels = read_channels(path, damaged=damaged)
+        try:
+            run.channels = read_channels(path, damaged=damaged)
+        except DamagedBagError:
+            raise
+        except BagError:
+            run.channels = {}
+        if not any(c.quantity == 'pressure' for c in run.channels.values()):
+            # pressure as standard messages (FluidPressure, Float64[Multi]Array, Float64)
+            from srm_stand.pressure_sources import PressureSourceError, read_pressure_channels
+
+            try:
+                run.channels.update(read_pressure_channels(path))
+            except PressureSourceError as exc:
+                if 'no pressure topic' not in str(exc):
+                    raise
+                listing = str(exc).rpartition('topics: ')[2]
+                raise ReportError(
+                    f'{path}: no FluidPressure, Float64MultiArray, Float32MultiArray or Float64 topic '
+                    f'(topics: {listing}) and no pressure channel on /stand/pressure/block'
+                ) from None
+            run.notes.append(
+                'pressure read from standard messages (srm_stand.pressure_sources): '
+                + ', '.join(sorted(run.channels))
+            )
         run.firing = read_firing_info(path, skip_damaged=skip_damaged)
         reader = open_reader(path)
     except BagError as exc:

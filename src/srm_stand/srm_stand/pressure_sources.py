@@ -1,0 +1,319 @@
+"""Chamber pressure from any bag: canonical SampleBlocks or standard ROS messages, as blocks.
+
+Drivers publish pressure as ``sensor_msgs/msg/FluidPressure`` (one message per sample, or
+decimated), ``std_msgs/msg/Float64MultiArray`` / ``Float32MultiArray`` blocks or
+``std_msgs/msg/Float64`` values. :func:`iter_pressure_blocks` turns any of them into
+:class:`srm_stand.bag_io.Block` objects (what ``srm analyze``, ``srm report`` and the replay
+consume), streaming (memory bounded by one block and the rate estimate), so such bags are
+analysed and played without ``srm import``.
+
+* **Topic**: the canonical ``/stand/pressure/block`` if present; else the only
+  FluidPressure topic; else the only numeric std_msgs topic whose name contains
+  ``press``; else the only numeric topic; otherwise :class:`PressureSourceError` asks for
+  ``--topic`` and lists the candidates.
+* **Rate**: ``sample_rate`` if given, else the median step of the header stamps
+  (FluidPressure) or of the log times (Float64; for arrays, samples per message over the
+  log-time step), over the first :data:`RATE_MESSAGES` messages.
+* **Index**: sample ``k`` of a per-sample topic has ``first_index = round((t_k - t_0) fs)``
+  (a missing message is a gap, a repeated stamp a dropped duplicate); array blocks follow
+  each other (a log-time jump of more than 1.5 blocks is a gap).
+* **Sensor id**: the topic name and the ``frame_id`` (``/chamber/pressure:head_end``; the
+  topic alone without a frame id). Units: FluidPressure is Pa by definition; the others
+  carry no unit: ``unit`` (default Pa) converts them.
+
+This module never imports rclpy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from srm_stand import bag_io
+from srm_stand.errors import BagError
+
+__all__ = [
+    'FLOAT32_ARRAY',
+    'FLOAT64',
+    'FLOAT64_ARRAY',
+    'FLUID_PRESSURE',
+    'STD_PRESSURE_TYPES',
+    'PressureSource',
+    'PressureSourceError',
+    'choose_pressure_topic',
+    'iter_pressure_blocks',
+    'read_pressure_channels',
+    'sensor_id_for',
+]
+
+FLUID_PRESSURE = 'sensor_msgs/msg/FluidPressure'
+FLOAT64 = 'std_msgs/msg/Float64'
+FLOAT64_ARRAY = 'std_msgs/msg/Float64MultiArray'
+FLOAT32_ARRAY = 'std_msgs/msg/Float32MultiArray'
+STD_PRESSURE_TYPES = (FLUID_PRESSURE, FLOAT64_ARRAY, FLOAT32_ARRAY, FLOAT64)
+_NUMERIC = (FLOAT64_ARRAY, FLOAT32_ARRAY, FLOAT64)
+#: messages read to estimate the sample rate before the first block is yielded
+RATE_MESSAGES = 2000
+#: Pa per unit (as srm import: NIST SP 811 psi)
+_UNITS = {'pa': 1.0, 'kpa': 1e3, 'mpa': 1e6, 'bar': 1e5, 'psi': 6894.757293168}
+
+
+class PressureSourceError(BagError):
+    """No usable pressure topic, an ambiguous one, or a rate that cannot be known."""
+
+
+@dataclass(frozen=True, slots=True)
+class PressureSource:
+    """The pressure topic of a bag: name, normalised type, and how it was chosen."""
+
+    topic: str
+    msgtype: str
+    reason: str
+
+    @property
+    def canonical(self) -> bool:
+        """True for SampleBlocks (no conversion)."""
+        return self.msgtype == bag_io.SAMPLE_BLOCK_TYPE
+
+
+def sensor_id_for(topic: str, frame_id: str) -> str:
+    """Sensor id of a standard-message channel: ``topic:frame_id`` (the topic alone without one)."""
+    return f'{topic}:{frame_id}' if frame_id else topic
+
+
+def choose_pressure_topic(
+    path: str | Path, topics: dict[str, str], topic: str | None = None
+) -> PressureSource:
+    """The pressure topic among ``topics`` (name -> type); see the module docstring.
+
+    Raises
+    ------
+    PressureSourceError
+        ``topic`` absent or not a pressure type; no candidate; several candidates.
+    """
+    norm = {t: bag_io.normalize_type(m) for t, m in topics.items()}
+    usable = (bag_io.SAMPLE_BLOCK_TYPE, *STD_PRESSURE_TYPES)
+    if topic:
+        if topic not in norm:
+            raise PressureSourceError(
+                f'{path}: no topic {topic!r} (topics: {", ".join(sorted(norm)) or "none"})'
+            )
+        if norm[topic] not in usable:
+            raise PressureSourceError(
+                f'{path}: topic {topic} is {norm[topic]}, not a pressure type ({", ".join(usable)})'
+            )
+        return PressureSource(topic, norm[topic], 'given')
+    if norm.get(bag_io.PRESSURE_BLOCK_TOPIC) == bag_io.SAMPLE_BLOCK_TYPE:
+        return PressureSource(bag_io.PRESSURE_BLOCK_TOPIC, bag_io.SAMPLE_BLOCK_TYPE, 'canonical')
+    fluid = sorted(t for t, m in norm.items() if m == FLUID_PRESSURE)
+    numeric = sorted(t for t, m in norm.items() if m in _NUMERIC)
+    named = [t for t in numeric if 'press' in t.lower()]
+    for group, why in (
+        (fluid, 'the only FluidPressure topic'),
+        (named, "the only numeric topic named 'press'"),
+        (numeric, 'the only numeric topic'),
+    ):
+        if len(group) == 1:
+            return PressureSource(group[0], norm[group[0]], why)
+        if len(group) > 1:
+            listing = ', '.join(f'{t} [{norm[t]}]' for t in group)
+            raise PressureSourceError(
+                f'{path}: several pressure-like topics ({listing}); choose one with --topic'
+            )
+    listing = ', '.join(f'{t} [{m}]' for t, m in sorted(norm.items())) or 'none'
+    raise PressureSourceError(
+        f'{path}: no pressure topic (no {bag_io.SAMPLE_BLOCK_TYPE} on {bag_io.PRESSURE_BLOCK_TOPIC}, no '
+        f'FluidPressure, Float64MultiArray, Float32MultiArray or Float64 topic); topics: {listing}'
+    )
+
+
+def _stamp_ns(msg: Any) -> int:
+    st = msg.header.stamp
+    return int(st.sec) * 1_000_000_000 + int(st.nanosec)
+
+
+def _values(msgtype: str, msg: Any) -> np.ndarray:
+    if msgtype == FLUID_PRESSURE:
+        return np.array([float(msg.fluid_pressure)])
+    if msgtype == FLOAT64:
+        return np.array([float(msg.data)])
+    return np.asarray(msg.data, dtype=np.float64).ravel()
+
+
+def iter_pressure_blocks(
+    path: str | Path,
+    *,
+    topic: str | None = None,
+    sample_rate: float | None = None,
+    unit: str = 'Pa',
+    block_duration: float = 0.01,
+    on_count: Callable[[int], None] | None = None,
+    on_source: Callable[[PressureSource, str], None] | None = None,
+    damaged: list[Any] | None = None,
+) -> Iterator[bag_io.Block]:
+    """Pressure blocks of any bag, in log-time order (see the module docstring).
+
+    ``on_source(source, how_the_rate_was_found)`` is called once before the first block.
+    ``damaged``: as :func:`srm_stand.bag_io.iter_blocks` (canonical SampleBlocks only).
+
+    Raises
+    ------
+    PressureSourceError, srm_stand.errors.BagError
+        No or an ambiguous pressure topic, unknown unit, a rate that cannot be estimated,
+        an unreadable bag.
+    """
+    reader = bag_io.open_reader(path)
+    try:
+        topics = {c.topic: c.msgtype for c in reader.connections}
+        src = choose_pressure_topic(path, topics, topic)
+        count = sum(int(c.msgcount or 0) for c in reader.connections if c.topic == src.topic)
+    finally:
+        reader.close()
+    if on_count is not None:
+        on_count(count)
+    if src.canonical:  # bag_io's reader (damaged chunks)
+        if on_source is not None:
+            on_source(src, 'block sample_rate')
+        yield from bag_io.iter_blocks(path, topic=src.topic, damaged=damaged)
+        return
+    factor = 1.0
+    if src.msgtype != FLUID_PRESSURE:
+        if unit.lower() not in _UNITS:
+            raise PressureSourceError(
+                f'{path}: unknown pressure unit {unit!r} (use Pa, kPa, MPa, bar or psi)'
+            )
+        factor = _UNITS[unit.lower()]
+    elif unit.lower() != 'pa':
+        raise PressureSourceError(
+            f'{path}: topic {src.topic}: FluidPressure is in Pa by definition, unit says {unit}'
+        )
+    reader = bag_io.open_reader(path)
+    try:
+        yield from _std_blocks(
+            path,
+            reader,
+            src,
+            sample_rate=sample_rate,
+            factor=factor,
+            block_duration=block_duration,
+            on_source=on_source,
+        )
+    finally:
+        reader.close()
+
+
+def _std_blocks(
+    path: str | Path,
+    reader: Any,
+    src: PressureSource,
+    *,
+    sample_rate: float | None,
+    factor: float,
+    block_duration: float,
+    on_source: Callable[[PressureSource, str], None] | None,
+) -> Iterator[bag_io.Block]:
+    ts = bag_io.typestore()
+    where = f'{path}: topic {src.topic}'
+    per_sample = src.msgtype in (FLUID_PRESSURE, FLOAT64)
+
+    def messages() -> Iterator[tuple[int, int, str, np.ndarray]]:
+        for _conn, log_ns, raw in bag_io.iter_raw(reader, [src.topic]):
+            msg = ts.deserialize_cdr(raw, src.msgtype)
+            stamp = _stamp_ns(msg) if src.msgtype == FLUID_PRESSURE else 0
+            frame = msg.header.frame_id if src.msgtype == FLUID_PRESSURE else ''
+            yield log_ns, stamp or log_ns, frame, _values(src.msgtype, msg) * factor
+
+    it = messages()
+    head: list[tuple[int, int, str, np.ndarray]] = []
+    for m in it:
+        head.append(m)
+        if len(head) >= RATE_MESSAGES:
+            break
+    if not head:
+        raise PressureSourceError(f'{where}: no message')
+    if sample_rate is not None:
+        if not (np.isfinite(sample_rate) and sample_rate > 0):
+            raise PressureSourceError(f'--sample-rate must be > 0 Hz, got {sample_rate}')
+        fs, how = float(sample_rate), 'given (--sample-rate)'
+    else:
+        times = np.array([m[1] for m in head], dtype=np.int64)
+        steps = np.diff(times)
+        steps = steps[steps > 0]
+        if steps.size == 0:
+            raise PressureSourceError(
+                f'{where}: one message or equal stamps: the sample rate is unknown; give --sample-rate'
+            )
+        step = float(np.median(steps)) * 1e-9
+        if per_sample:
+            fs = 1.0 / step
+            how = 'header stamps' if src.msgtype == FLUID_PRESSURE else 'log times'
+        else:
+            sizes = np.array([m[3].size for m in head[1:]], dtype=float)
+            fs = float(np.median(sizes)) / step
+            how = 'log times (samples per message / step)'
+        fs = float(np.round(fs, 6))
+    if on_source is not None:
+        on_source(src, how)
+
+    def all_messages() -> Iterator[tuple[int, int, str, np.ndarray]]:
+        yield from head
+        yield from it
+
+    size = max(1, round(block_duration * fs))
+    t0: int | None = None
+    next_index = 0
+    pend: list[float] = []
+    pend_first = 0
+    pend_frame = ''
+    last_log = None
+    period_ns = 1e9 / fs
+
+    def flush() -> Iterator[bag_io.Block]:
+        nonlocal pend
+        if pend:
+            assert t0 is not None
+            yield bag_io.Block(
+                stamp_ns=int(t0 + round(pend_first * period_ns)),
+                sensor_id=sensor_id_for(src.topic, pend_frame),
+                frame_id=pend_frame,
+                quantity='pressure',
+                unit='Pa',
+                sample_rate=fs,
+                first_index=pend_first,
+                samples=np.asarray(pend, dtype=np.float64),
+            )
+            pend = []
+
+    for log_ns, stamp, frame, vals in all_messages():
+        if t0 is None:
+            t0 = stamp
+        if per_sample:
+            idx = round((stamp - t0) / period_ns)
+            if idx < next_index:
+                continue  # repeated or older stamp: dropped
+        else:
+            idx = next_index
+            if last_log is not None and log_ns - last_log > 1.5 * vals.size * period_ns and vals.size:
+                idx = next_index + round((log_ns - last_log) / period_ns) - vals.size
+            last_log = log_ns
+        if pend and (idx != next_index or frame != pend_frame or len(pend) >= size):
+            yield from flush()
+        if not pend:
+            pend_first, pend_frame = idx, frame
+        pend.extend(vals.tolist())
+        next_index = idx + vals.size
+    yield from flush()
+
+
+def read_pressure_channels(path: str | Path, **kwargs: Any) -> dict[str, bag_io.Channel]:
+    """Whole pressure channels of any bag (:func:`iter_pressure_blocks` concatenated), by sensor id."""
+    per: dict[str, list[bag_io.Block]] = {}
+    for b in iter_pressure_blocks(path, **kwargs):
+        per.setdefault(b.sensor_id, []).append(b)
+    if not per:
+        raise PressureSourceError(f'{path}: no pressure sample')
+    return {sid: bag_io._concatenate(Path(path), blocks) for sid, blocks in per.items()}

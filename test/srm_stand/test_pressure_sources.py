@@ -1,0 +1,165 @@
+"""Standard-message pressure bags (FluidPressure per sample, Float64/Float32MultiArray blocks,
+Float64) read as blocks and analysed directly, with the same events as the canonical bag."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from srm_stand.bag_io import Channel, typestore, write_canonical_bag
+from srm_stand.pressure_sources import (
+    PressureSourceError,
+    choose_pressure_topic,
+    iter_pressure_blocks,
+    read_pressure_channels,
+)
+
+FS = 5000.0
+
+
+def _channel() -> Channel:
+    """1.2 s at 5 kHz: plateau 8 MPa with a 260 Hz, 8 % zone from 0.5 to 0.8 s."""
+    t = np.arange(round(1.2 * FS)) / FS
+    p = 8e6 * np.clip(t / 0.05, 0, 1) * np.clip((1.18 - t) / 0.1, 0, 1) + 1e5
+    on = (t >= 0.5) & (t < 0.8)
+    x = p + on * 0.5 * 0.08 * p * np.sin(2 * np.pi * 260.0 * t)
+    x += np.random.default_rng(4).normal(0.0, 5e3, t.size)
+    return Channel('p_head', 'head_end', 'pressure', 'Pa', FS, 1_700_000_000_000_000_000, x)
+
+
+def _write(
+    path: Path, kind: str, ch: Channel, *, topic: str = '/chamber/pressure', extra: tuple = ()
+) -> Path:
+    from rosbags.rosbag2 import Writer
+
+    ts = typestore()
+    T = ts.types
+
+    def header(ns: int, frame: str) -> object:
+        return T['std_msgs/msg/Header'](
+            stamp=T['builtin_interfaces/msg/Time'](sec=ns // 10**9, nanosec=ns % 10**9), frame_id=frame
+        )
+
+    with Writer(path, version=9) as w:
+        msgtype = {
+            'fluid': 'sensor_msgs/msg/FluidPressure',
+            'f64': 'std_msgs/msg/Float64',
+            'a64': 'std_msgs/msg/Float64MultiArray',
+            'a32': 'std_msgs/msg/Float32MultiArray',
+        }[kind]
+        conn = w.add_connection(topic, msgtype, typestore=ts)
+        for other_topic, other_type in extra:
+            w.add_connection(other_topic, other_type, typestore=ts)
+        period = 1e9 / ch.sample_rate
+        if kind in ('fluid', 'f64'):
+            for k, v in enumerate(ch.samples):
+                ns = ch.t0_ns + round(k * period)
+                if kind == 'fluid':
+                    msg = T[msgtype](header=header(ns, 'head_end'), fluid_pressure=float(v), variance=0.0)
+                else:
+                    msg = T[msgtype](data=float(v) / 1e6)  # MPa
+                w.write(conn, ns, ts.serialize_cdr(msg, msgtype))
+        else:
+            layout = T['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0)
+            dtype = np.float64 if kind == 'a64' else np.float32
+            for a in range(0, len(ch.samples), 50):
+                data = (ch.samples[a : a + 50] / 1e3).astype(dtype)  # kPa
+                ns = ch.t0_ns + round((a + 50) * period)
+                w.write(conn, ns, ts.serialize_cdr(T[msgtype](layout=layout, data=data), msgtype))
+    return path
+
+
+@pytest.fixture(scope='module')
+def ch() -> Channel:
+    return _channel()
+
+
+@pytest.fixture(scope='module')
+def canonical(ch, tmp_path_factory):
+    from srm_analysis.cli import analyze_bag
+
+    bag = write_canonical_bag(tmp_path_factory.mktemp('can') / 'bag', [ch])
+    return analyze_bag(bag, reference='none')['sensors']['p_head']
+
+
+@pytest.mark.parametrize(('kind', 'unit'), [('fluid', 'Pa'), ('f64', 'MPa'), ('a64', 'kPa'), ('a32', 'kPa')])
+def test_standard_message_bags_give_the_canonical_events(ch, canonical, tmp_path, kind, unit):
+    from srm_analysis.cli import analyze_bag
+
+    bag = _write(tmp_path / kind, kind, ch)
+    s = analyze_bag(bag, reference='none', unit=unit)
+    sid = '/chamber/pressure:head_end' if kind == 'fluid' else '/chamber/pressure'
+    got = s['sensors'][sid]
+    assert got['sample_rate'] == pytest.approx(FS)
+    assert s['source'].startswith('/chamber/pressure [')
+    assert len(got['events']) == len(canonical['events']) == 1
+    e, c = got['events'][0], canonical['events'][0]
+    tol = 1e-3 if kind != 'a32' else 5e-3  # float32 samples
+    for k in ('start', 'end', 'peak_amplitude_ratio', 'median_frequency', 'growth_rate'):
+        assert e[k] == pytest.approx(c[k], rel=tol, abs=1e-6), k
+
+
+def test_fluid_pressure_keeps_frame_id_and_finds_gaps(ch, tmp_path):
+    short = Channel(ch.sensor_id, ch.frame_id, ch.quantity, ch.unit, FS, ch.t0_ns, ch.samples[:3000])
+    bag = _write(tmp_path / 'fp', 'fluid', short)
+    chans = read_pressure_channels(bag)
+    (c,) = chans.values()
+    assert c.sensor_id == '/chamber/pressure:head_end' and c.frame_id == 'head_end'
+    np.testing.assert_allclose(c.samples, short.samples)
+    blocks = list(iter_pressure_blocks(bag))
+    assert all(b.sample_rate == FS for b in blocks)
+    assert blocks[0].first_index == 0 and blocks[-1].end_index == 3000
+
+
+def test_topic_choice_and_its_errors(tmp_path):
+    bag = Path('b')
+    fp, f64 = 'sensor_msgs/msg/FluidPressure', 'std_msgs/msg/Float64'
+    assert choose_pressure_topic(bag, {'/p': fp, '/rosout': 'rcl_interfaces/msg/Log'}).topic == '/p'
+    assert choose_pressure_topic(bag, {'/x': f64, '/chamber_pressure': f64}).topic == '/chamber_pressure'
+    with pytest.raises(
+        PressureSourceError,
+        match=r'^b: several pressure-like topics \(/a \[sensor_msgs/msg/FluidPressure\], /b '
+        r'\[sensor_msgs/msg/FluidPressure\]\); choose one with --topic$',
+    ):
+        choose_pressure_topic(bag, {'/a': fp, '/b': fp})
+    with pytest.raises(PressureSourceError, match=r"^b: no topic '/q' \(topics: /a\)$"):
+        choose_pressure_topic(bag, {'/a': fp}, '/q')
+    with pytest.raises(
+        PressureSourceError, match=r'^b: topic /s is std_msgs/msg/String, not a pressure type \('
+    ):
+        choose_pressure_topic(bag, {'/s': 'std_msgs/msg/String'}, '/s')
+    with pytest.raises(
+        PressureSourceError, match=r'^b: no pressure topic \(no srm_interfaces/msg/SampleBlock'
+    ):
+        choose_pressure_topic(bag, {'/s': 'std_msgs/msg/String'})
+
+
+def test_srm_analyze_asks_for_the_topic_in_one_line(ch, tmp_path, capsys):
+    from srm_analysis.cli import analyze_main
+
+    short = Channel(ch.sensor_id, ch.frame_id, ch.quantity, ch.unit, FS, ch.t0_ns, ch.samples[:500])
+    bag = _write(tmp_path / 'two', 'fluid', short, extra=(('/other', 'sensor_msgs/msg/FluidPressure'),))
+    assert analyze_main([str(bag)]) == 1
+    err = capsys.readouterr().err
+    assert err == (
+        f'srm analyze: {bag}: several pressure-like topics '
+        '(/chamber/pressure [sensor_msgs/msg/FluidPressure], /other [sensor_msgs/msg/FluidPressure]); '
+        'choose one with --topic\n'
+    )
+    assert analyze_main([str(bag), '--topic', '/chamber/pressure', '--sample-rate', '5000']) == 0
+    out = capsys.readouterr().out
+    assert 'source: /chamber/pressure [sensor_msgs/msg/FluidPressure] (given; sample rate from given' in out
+
+
+def test_srm_report_reads_a_fluid_pressure_bag(ch, tmp_path):
+    from srm_analysis.report import make_report
+
+    bag = _write(tmp_path / 'fp', 'fluid', ch)
+    page = make_report(bag, tmp_path / 'out', offline_flight=False).read_text()
+    assert (
+        'pressure read from standard messages (srm_stand.pressure_sources): /chamber/pressure:head_end'
+        in page
+    )
+    assert 'id="fig-timeline"' in page
