@@ -307,3 +307,29 @@ def test_srm_run_checks_before_any_node_starts(keystore: Path, tmp_path: Path) -
     assert res.returncode == 2 and 'started' not in res.stdout
     assert res.stderr.strip() == (f'srm run: error: discovery server 127.0.0.1:{port}: nothing listens there '
                                   f'(start it with srm discovery-server --listen 127.0.0.1 --port {port})')
+
+
+def test_tampered_or_foreign_signatures(keystore: Path, tmp_path: Path) -> None:
+    """The S/MIME signatures are verified: an edited permissions file, or one signed by another
+    keystore's permissions CA, is refused."""
+    ks = _copy(keystore, tmp_path)
+    folder = ks / 'enclaves' / 'srm' / 'analysis'
+    p7s = folder / 'permissions.p7s'
+    original = p7s.read_bytes()
+    p7s.write_bytes(original.replace(b'<topic>rt/analysis/*</topic>', b'<topic>rt/stand/*</topic>'))
+    with pytest.raises(SecurityError, match=r'analysis/permissions.p7s: signature does not verify with '
+                       r'.*permissions_ca.cert.pem \(altered, or signed by another CA\)'):
+        security.validate_enclave(ks, '/srm/analysis', domain=DOMAIN)
+    other = tmp_path / 'other'
+    security.create_keystore(other, domain=DOMAIN)
+    security.create_enclave(other, '/srm/analysis')
+    shutil.copy(other / 'enclaves' / 'srm' / 'analysis' / 'permissions.p7s', p7s)
+    with pytest.raises(SecurityError, match=r'analysis/permissions.p7s: signature does not verify'):
+        security.validate_enclave(ks, '/srm/analysis', domain=DOMAIN)
+    shutil.copy(other / 'enclaves' / 'governance.p7s', folder / 'governance.p7s')
+    p7s.write_bytes(original)
+    with pytest.raises(SecurityError, match=r'analysis/governance.p7s: signature does not verify'):
+        security.validate_enclave(ks, '/srm/analysis', domain=DOMAIN)
+    (folder / 'governance.p7s').write_text('not S/MIME\n')
+    with pytest.raises(SecurityError, match=r'analysis/governance.p7s: not an S/MIME signed file'):
+        security.validate_enclave(ks, '/srm/analysis', domain=DOMAIN)

@@ -432,19 +432,108 @@ def _governance_domains(path: Path) -> list[int]:
     return ids
 
 
-def _signed_content(p7s: Path) -> bytes:
-    """The signed text of an S/MIME file (the first MIME part, as signed with PKCS7 Text)."""
-    import email
+def _der(data: bytes, pos: int = 0) -> tuple[int, int, int]:
+    """(tag, start of the value, end of the value) of the DER element at ``pos``."""
+    tag = data[pos]
+    length = data[pos + 1]
+    pos += 2
+    if length & 0x80:
+        n = length & 0x7F
+        length = int.from_bytes(data[pos:pos + n], 'big')
+        pos += n
+    return tag, pos, pos + length
+
+
+def _der_children(data: bytes, start: int, end: int) -> list[tuple[int, int, int, int]]:
+    """(tag, element start, value start, value end) of the elements in ``data[start:end]``."""
+    out = []
+    pos = start
+    while pos < end:
+        tag, vstart, vend = _der(data, pos)
+        out.append((tag, pos, vstart, vend))
+        pos = vend
+    return out
+
+
+_OID_MESSAGE_DIGEST = bytes.fromhex('2a864886f70d010904')  # 1.2.840.113549.1.9.4
+
+
+def _smime_parts(p7s: Path) -> tuple[bytes, bytes]:
+    """(signed bytes exactly as in the file, DER PKCS#7 signature) of an S/MIME multipart/signed."""
+    import base64
 
     try:
-        msg = email.message_from_bytes(p7s.read_bytes())
+        raw = p7s.read_bytes()
     except FileNotFoundError:
         raise SecurityError(f'{p7s}: missing') from None
-    if not msg.is_multipart():
+    m = re.search(rb'boundary="([^"]+)"', raw)
+    if m is None:
         raise SecurityError(f'{p7s}: not an S/MIME signed file')
-    part = msg.get_payload(0)
-    payload = part.get_payload(decode=True)  # type: ignore[union-attr]
-    return payload.replace(b'\r\n', b'\n') if isinstance(payload, bytes) else b''
+    delim = b'--' + m.group(1)
+    pieces = raw.split(delim)
+    if len(pieces) < 4:
+        raise SecurityError(f'{p7s}: not an S/MIME signed file (parts missing)')
+    signed = pieces[1][2:-2] if pieces[1].startswith(b'\r\n') else pieces[1][1:-1]  # CRLF after/before delims
+    sig_part = pieces[2]
+    body = sig_part.split(b'\r\n\r\n', 1)[-1] if b'\r\n\r\n' in sig_part else sig_part.split(b'\n\n', 1)[-1]
+    try:
+        der = base64.b64decode(b''.join(body.split()), validate=True)
+    except ValueError:
+        raise SecurityError(f'{p7s}: the signature part is not base64') from None
+    return signed, der
+
+
+def _verify_smime(p7s: Path, ca_path: Path) -> bytes:
+    """Verify the S/MIME signature of ``p7s`` against the CA certificate; returns the signed text.
+
+    PKCS#7 SignedData (RFC 2315 / RFC 5652 sec. 5): the signer's messageDigest attribute must
+    be the SHA-256 of the signed MIME part, and the signature over the DER SET of signed
+    attributes must verify with the CA's public key (the signer is the permissions CA itself,
+    as sros2 signs).
+    """
+    import hashlib
+
+    from cryptography.exceptions import InvalidSignature
+    from cryptography.hazmat.primitives import hashes
+    from cryptography.hazmat.primitives.asymmetric import ec, padding, rsa
+
+    signed, der = _smime_parts(p7s)
+    ca = _load_cert(ca_path)
+    bad = SecurityError(f'{p7s}: signature does not verify with {ca_path} (altered, or signed by another CA)')
+    try:
+        _, v0, v1 = _der(der)  # ContentInfo
+        kids = _der_children(der, v0, v1)
+        e0 = kids[1][2]  # [0] EXPLICIT content
+        _, sd0, sd1 = _der(der, e0)  # SignedData
+        sd = _der_children(der, sd0, sd1)
+        signer_infos = sd[-1]
+        infos = _der_children(der, signer_infos[2], signer_infos[3])
+        si = _der_children(der, infos[0][2], infos[0][3])
+        attrs = next(c for c in si if c[0] == 0xA0)
+        signature = der[si[-1][2]:si[-1][3]]
+        digest = None
+        for _, _, a0, a1 in _der_children(der, attrs[2], attrs[3]):
+            attr = _der_children(der, a0, a1)
+            if der[attr[0][2]:attr[0][3]] == _OID_MESSAGE_DIGEST:
+                values = _der_children(der, attr[1][2], attr[1][3])
+                digest = der[values[0][2]:values[0][3]]
+        attrs_der = b'\x31' + der[attrs[1] + 1:attrs[3]]  # [0] IMPLICIT -> SET OF, as signed
+    except (IndexError, StopIteration, ValueError):
+        raise SecurityError(f'{p7s}: the signature is not PKCS#7 SignedData') from None
+    if digest != hashlib.sha256(signed).digest():
+        raise bad
+    key = ca.public_key()  # type: ignore[attr-defined]
+    try:
+        if isinstance(key, ec.EllipticCurvePublicKey):
+            key.verify(signature, attrs_der, ec.ECDSA(hashes.SHA256()))
+        elif isinstance(key, rsa.RSAPublicKey):
+            key.verify(signature, attrs_der, padding.PKCS1v15(), hashes.SHA256())
+        else:
+            raise bad
+    except InvalidSignature:
+        raise bad from None
+    text = signed.split(b'\r\n\r\n', 1)[-1]  # after the part's Content-Type header
+    return text.replace(b'\r\n', b'\n')
 
 
 def _check_cert(path: Path, ca_path: Path, now: dt.datetime) -> object:
@@ -498,9 +587,8 @@ def validate_enclave(
     if cert.public_key().public_bytes(*pub) != key.public_key().public_bytes(*pub):  # type: ignore[attr-defined]
         raise SecurityError(f'{folder / "key.pem"}: does not belong to {folder / "cert.pem"}')
     for name in ('governance', 'permissions'):
-        xml_path = folder.parent if name == 'governance' else folder
-        # the signed copy is what DDS reads: check its content, and the plain file beside it
-        signed = _signed_content(folder / f'{name}.p7s')
+        # the signed copy is what DDS reads: its signature, then its content
+        signed = _verify_smime(folder / f'{name}.p7s', folder / 'permissions_ca.cert.pem')
         try:
             root = ElementTree.fromstring(signed)
         except ElementTree.ParseError:
@@ -512,7 +600,6 @@ def validate_enclave(
                 f'{where}: made for ROS domain {",".join(map(str, sorted(ids)))}, '
                 f'not ROS_DOMAIN_ID={domain} (create the keystore with --domain {domain})'
             )
-        del xml_path
         if name == 'permissions':
             _check_permissions(folder / 'permissions.p7s', root, enclave, cert, role=role, now=now)
     return folder
