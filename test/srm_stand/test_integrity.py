@@ -513,3 +513,14 @@ def test_parallel_verification_agrees_with_one_process(bags: dict[str, Path], tm
     one, two = verify_mcap_file(f), verify_mcap_file(f, jobs=2, parallel_min=0)
     assert [s.reason for s in one.spans] == [s.reason for s in two.spans] == [
         'data-section CRC mismatch outside the chunks (index or metadata records)']
+
+
+def test_verify_several_bags_progress_bar_on_a_terminal_only(bags: dict[str, Path]) -> None:
+    from term_util import run_on_pty
+
+    names = [str(bags[k]) for k in ('shipped', 'recorder_none', 'imported')]
+    code, out = run_on_pty([sys.executable, '-m', 'srm_stand.cli', 'verify', *names])
+    assert code == 0, out
+    assert 'verify:' in out and '/3 [' in out and out.count(': OK') == 3   # the tqdm bar over bags
+    piped = _srm('verify', *names)
+    assert piped.returncode == 0 and piped.stderr == '' and piped.stdout.count(': OK') == 3

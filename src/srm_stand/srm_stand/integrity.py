@@ -1426,6 +1426,14 @@ def _verify_one(bag: str, decode: bool, jobs: int = 1) -> BagVerification | str:
         return f'{bag}: cannot verify ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ""})'
 
 
+def _idle_cores() -> int:
+    """Cores not busy right now (1-minute load average): parts of one big file run on those."""
+    cores = os.cpu_count() or 1
+    with contextlib.suppress(OSError, AttributeError):
+        return max(1, min(cores, round(cores - os.getloadavg()[0])))
+    return cores
+
+
 def verify_main(argv: Sequence[str] | None = None) -> int:
     """``srm verify BAG... [--json] [-j N]``: exit 0 only when every bag is intact.
 
@@ -1438,7 +1446,9 @@ def verify_main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('bags', nargs='+', type=Path, metavar='BAG',
                         help='bag directories or .mcap/.db3 files')
     parser.add_argument('--json', action='store_true', help='one JSON object keyed by bag')
-    parser.add_argument('-j', '--jobs', type=int, default=0, help='parallel processes (default: all cores)')
+    parser.add_argument('-j', '--jobs', type=int, default=0,
+                        help='parallel processes (default: all cores for several bags, the idle cores for '
+                        'the parts of one big file)')
     parser.add_argument('--no-decode', action='store_true', help='skip the per-message CDR checks (faster)')
     parser.add_argument('-q', '--quiet', action='store_true', help='no progress bar')
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
@@ -1454,7 +1464,7 @@ def verify_main(argv: Sequence[str] | None = None) -> int:
     results: dict[str, BagVerification | str] = {}
     if jobs == 1:
         for name in names:
-            results[name] = _verify_one(name, not args.no_decode, args.jobs or os.cpu_count() or 1)
+            results[name] = _verify_one(name, not args.no_decode, args.jobs or _idle_cores())
             if bar is not None:
                 bar.update(1)
     else:
