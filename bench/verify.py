@@ -8,7 +8,8 @@ the 1 kHz decimated pressure, as the demo graph records them. It is deleted afte
 Measured, each as the median of ``--repeat`` runs (the file is in the page cache after it
 is written, as it is right after a recording; a cold read from disk is bounded by the disk):
 
-* ``srm verify BAG`` (every chunk CRC, record, CDR decode and SampleBlock invariant), MB/s;
+* ``srm verify BAG`` (every chunk CRC, record, CDR decode and SampleBlock invariant; the
+  file is walked in two parts on the two cores), and the same with ``-j 1``, MB/s;
 * ``srm verify --no-decode`` (CRCs and record structure only), MB/s;
 * ``srm record --recover`` of the same recording cut at 90 % (a ``kill -9``), s;
 * ``srm verify`` of two recordings at once (``-j 2``, both cores), MB/s.
@@ -109,6 +110,9 @@ def main() -> None:
     parser.add_argument('--no-doc', action='store_true', help='print only, do not update docs/benchmarks.md')
     parser.add_argument('--note', default='', help='extra line for the doc (e.g. machine shared/loaded)')
     args = parser.parse_args()
+    import os
+
+    load_start = os.getloadavg()[0]
     tmp = Path(tempfile.mkdtemp(prefix='srm_bench_verify_'))
     try:
         bag = tmp / 'rec'
@@ -118,6 +122,7 @@ def main() -> None:
         size = sum(f.stat().st_size for f in bag.glob('*.mcap'))
         mb = size / 1e6
         full = statistics.median(_srm('verify', str(bag)) for _ in range(args.repeat))
+        single = statistics.median(_srm('verify', '-j', '1', str(bag)) for _ in range(args.repeat))
         nodec = statistics.median(_srm('verify', '--no-decode', str(bag)) for _ in range(args.repeat))
         startup = statistics.median(_srm('verify', '--help') for _ in range(args.repeat))
         bag2 = tmp / 'rec2'
@@ -138,7 +143,9 @@ def main() -> None:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     lines = [
-        f'{machine_line()} 2 cores, shared with six other engineers\' work (loaded machine).',
+        f'{machine_line()} 2 cores, shared with six other engineers\' work: load average '
+        f'{load_start:.1f} at the start, {os.getloadavg()[0]:.1f} at the end (a loaded machine: the figures '
+        'are lower bounds; the `-j` default uses only the idle cores).',
         *([args.note] if args.note else []),
         '',
         f'Recording: {mb:.0f} MB, {n} messages ({seconds:.0f} s of 20 kHz pressure + thrust blocks and the '
@@ -147,8 +154,9 @@ def main() -> None:
         '',
         '| command | time, s | throughput, MB/s | target |',
         '|---|---|---|---|',
-        f'| `srm verify BAG` (CRCs, records, CDR decode, SampleBlock invariants) | {full:.2f} | '
+        f'| `srm verify BAG` (CRCs, records, CDR decode, SampleBlock invariants; both cores) | {full:.2f} | '
         f'{mb / full:.0f} | >= 200 MB/s |',
+        f'| `srm verify -j 1 BAG` (the same in one process) | {single:.2f} | {mb / single:.0f} | |',
         f'| `srm verify --no-decode BAG` (CRCs and records only) | {nodec:.2f} | {mb / nodec:.0f} | |',
         f'| `srm verify -j 2 BAG BAG2` (two bags, both cores) | {both:.2f} | {2 * mb / both:.0f} | |',
         f'| `srm record --recover --no-backup` (cut at 90 %) | {rec_t:.2f} | {0.9 * mb / rec_t:.0f} | |',
