@@ -174,3 +174,57 @@ def test_decode_wrench_stamped_rejects_other_encapsulations() -> None:
         decode_wrench_stamped(b'\x00\x07' + buf[2:])  # XCDR2: float64 aligned to 4, not 8
     with pytest.raises(struct.error):
         decode_wrench_stamped(buf[:30])
+
+
+def test_gap_in_the_thrust_makes_the_flight_incomplete(tmp_path: Path) -> None:
+    """Issue 9: a flight flown across a hole in its thrust record is published as INCOMPLETE."""
+    import json
+
+    import rclpy
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    from srm_flight.thrust import synthetic_thrust
+    from srm_interfaces.msg import FlightSummary
+
+    curve = synthetic_thrust(F_mean=42000.0, burn_time=0.5, tail=0.05)
+    stats = tmp_path / 'flight.json'
+    node_proc = start_node('srm_flight.flight_node', '-p', f'graph_stats_file:={stats}', log_dir=tmp_path)
+    rclpy.init()
+    node = rclpy.create_node('flight_gap_feeder')
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    summaries: list = []
+    try:
+        pub = node.create_publisher(WrenchStamped, '/stand/thrust',
+                                    QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        node.create_subscription(FlightSummary, '/flight/summary', summaries.append, QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        assert _spin_until(node, ex, lambda: pub.get_subscription_count() > 0, 20.0), node_proc.log()
+        t = np.concatenate([np.arange(-50, 0) * 1e-3, curve.t, curve.t[-1] + np.arange(1, 201) * 1e-3])
+        F = np.concatenate([np.zeros(50), curve.F, np.zeros(200)])
+        keep = (t < 0.2) | (t >= 0.3)  # 100 ms of the burn never arrive
+        for k, (tk, Fk) in enumerate(zip(t[keep], F[keep], strict=True)):
+            msg = WrenchStamped()
+            ns = 1_700_000_000 * 10**9 + round(tk * 1e9)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 10**9)
+            msg.wrench.force.x = float(Fk)
+            pub.publish(msg)
+            if k % 20 == 0:
+                ex.spin_once(timeout_sec=0.0)
+                time.sleep(0.015)
+        assert _spin_until(node, ex, lambda: summaries, 30.0), node_proc.log()
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        code = node_proc.stop()
+    log = node_proc.log_path.read_text(errors='replace')
+    assert code == 0, log
+    s = summaries[-1]
+    assert s.status == FlightSummary.STATUS_INCOMPLETE
+    assert s.status_reason.startswith('gap of 101.0 ms in the thrust at t = 0.1')
+    assert 'flight INCOMPLETE (gap of 101.0 ms' in log
+    data = json.loads(stats.read_text())
+    assert data['results']['status'] == 'INCOMPLETE'
+    assert data['problems'][0].startswith('flight INCOMPLETE: gap')
