@@ -100,7 +100,8 @@ def test_killed_recording_hints_at_recover(tmp_path):
             fluid_pressure=v * 1e6, variance=0.0)
         rec.write(tid, 10**9 + i * 1_000_000, bytes(ts.serialize_cdr(msg, 'sensor_msgs/msg/FluidPressure')))
     rec._sink.close()                    # as after kill -9: no summary, no footer
-    with pytest.raises(DaqImportError, match=r'killed: cannot open bag .*run: srm record --recover DIR'):
+    with pytest.raises(DaqImportError, match=r"killed: cannot be read as it is: .*file cut at byte \d+.*"
+                       r"'srm record --recover .*killed' salvages the intact messages"):
         import_source(tmp_path / 'killed', tmp_path / 'bag')
     recover_bag(tmp_path / 'killed')
     ch = bag_io.read_channels(import_source(tmp_path / 'killed', tmp_path / 'bag'))['p_head']
