@@ -306,3 +306,53 @@ def test_use_sim_time_logs_clock_time(tmp_path, ros_node):
         ros_node.destroy_publisher(data)
     assert rc == 0, _log(rec)
     assert [t for _, t, _ in read_rosbags(bag)] == [100 * 10**9] * 3
+
+
+def test_graph_topics_are_subscribed_up_front_and_reported_ready(ros_node, tmp_path: Path) -> None:
+    """Issue 9: with graph_topics the recorder subscribes to every graph topic before any publisher
+    exists (known types and QoS), reports it on /_srm/ready, and adds a topic with its first message."""
+    import json
+
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    from srm_interfaces.msg import FlightSummary
+    from srm_stand import topics
+
+    latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    reports: list = []
+    ros_node.create_subscription(String, '/_srm/ready', lambda m: reports.append(json.loads(m.data)), latched)
+    out = tmp_path / 'bag'
+    rec = start_node('srm_stand.recorder_node', '-p', f'output:={out}', '-p', 'all_topics:=true', '-p',
+                     'graph_topics:=true', log_dir=tmp_path)
+    ex = rclpy.executors.SingleThreadedExecutor(context=ros_node.context)
+    ex.add_node(ros_node)
+    try:
+        t_end = time.monotonic() + 20
+        while time.monotonic() < t_end and not any(r['node'] == 'recorder' for r in reports):
+            ex.spin_once(timeout_sec=0.05)
+        mine = [r for r in reports if r['node'] == 'recorder']
+        assert mine, rec.log()
+        # every graph topic subscribed before anything publishes it
+        assert set(mine[0]['subs']) >= set(topics.TOPICS), mine[0]
+        assert mine[0]['subs']['/flight/summary'] == 0
+        pub = ros_node.create_publisher(FlightSummary, '/flight/summary', QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        pub.publish(FlightSummary(range=21600.0, status=FlightSummary.STATUS_INCOMPLETE, status_reason='cut'))
+        while time.monotonic() < t_end and not any(r['subs'].get('/flight/summary') for r in reports):
+            ex.spin_once(timeout_sec=0.05)
+        assert any(r['subs'].get('/flight/summary') == 1 for r in reports)
+        time.sleep(0.5)
+    finally:
+        ex.remove_node(ros_node)
+        assert rec.stop() == 0, rec.log_path.read_text()
+    from srm_stand.bag_io import open_reader
+
+    reader = open_reader(out)
+    try:
+        counts = {c.topic: c.msgcount for c in reader.connections
+                  if c.topic not in ('/rosout', '/parameter_events')}
+    finally:
+        reader.close()
+    assert counts == {'/flight/summary': 1}  # the latched message recorded; no empty topic
