@@ -206,7 +206,7 @@ def test_daq_sim_through_srm_run_source_equals_replay(tmp_path: Path, name: str)
     ev_l = [_fields(m) for m in _messages(live, '/analysis/events')]
     # the live graph's events are the analysis of the whole bag, field by field
     offline = _offline_events(ROOT / 'bags' / name)
-    assert len(ev_l) == len(offline) and offline
+    assert len(ev_l) == len(offline)  # the nominal firing has none
     for a, b in zip(offline, ev_l, strict=True):
         assert _same({k: a[k] for k in EVENT_KEYS}, {k: b[k] for k in EVENT_KEYS}), (a, b)
     # ... and those of the replayed graph
