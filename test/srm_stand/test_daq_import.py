@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -104,7 +105,7 @@ def test_killed_recording_hints_at_recover(tmp_path):
                        r"'srm record --recover .*killed' salvages the intact messages"):
         import_source(tmp_path / 'killed', tmp_path / 'bag')
     recover_bag(tmp_path / 'killed')
-    ch = bag_io.read_channels(import_source(tmp_path / 'killed', tmp_path / 'bag'))['p_head']
+    ch = bag_io.read_channels(import_source(tmp_path / 'killed', tmp_path / 'bag'))['/stand/pressure']
     assert ch.sample_rate == pytest.approx(1000.0) and 90 <= len(ch.samples) < 100
 
 
@@ -172,7 +173,8 @@ def _ros2_fluid_bag(path: Path, storage: str, *, jitter_at: int | None = None, n
 def test_ros2_fluid_pressure(tmp_path, storage):
     src = _ros2_fluid_bag(tmp_path / 'src', storage)
     out = import_source(src, tmp_path / 'bag')
-    ch = bag_io.read_channels(out)['p_head']
+    ch = bag_io.read_channels(out)['/chamber/pressure:head']  # topic and frame_id name the sensor
+    assert ch.frame_id == 'head'
     np.testing.assert_allclose(ch.samples, _pressure_mpa(500) * 1e6, rtol=1e-12)
     assert ch.sample_rate == pytest.approx(1000.0)
     assert ch.t0_ns == 1_700_000_000_000_000_000
@@ -195,7 +197,7 @@ def test_ros2_old_type_names(tmp_path):
                 stamp=ts.types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec), frame_id='head')
             msg = ts.types[fp](header=hdr, fluid_pressure=v * 1e6, variance=0.0)
             w.write(conn, t0 + i * 1_000_000, ts.serialize_cdr(msg, fp))
-    ch = bag_io.read_channels(import_source(src, tmp_path / 'bag'))['p_head']
+    ch = bag_io.read_channels(import_source(src, tmp_path / 'bag'))['/p:head']
     np.testing.assert_allclose(ch.samples, _pressure_mpa(200) * 1e6, rtol=1e-12)
     assert ch.sample_rate == pytest.approx(1000.0)
 
@@ -234,7 +236,7 @@ def test_ros1_fluid_pressure(tmp_path):
                 seq=i, stamp=ts1.types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec), frame_id='')
             msg = ts1.types['sensor_msgs/msg/FluidPressure'](header=hdr, fluid_pressure=v * 1e6, variance=0.0)
             w.write(conn, t, ts1.serialize_ros1(msg, 'sensor_msgs/msg/FluidPressure'))
-    ch = bag_io.read_channels(import_source(src, tmp_path / 'bag'))['p_head']
+    ch = bag_io.read_channels(import_source(src, tmp_path / 'bag'))['/pressure']  # no frame_id
     np.testing.assert_allclose(ch.samples, _pressure_mpa(300) * 1e6, rtol=1e-12)
     assert ch.sample_rate == pytest.approx(1000.0)
     assert ch.t0_ns == 1_600_000_000_000_000_000
@@ -259,7 +261,8 @@ def test_talker_bag_fails_clearly_but_pressure_bag_converts(tmp_path):
         import_source(TALKER, tmp_path / 'bag')
     assert not (tmp_path / 'bag').exists()
     src = _ros2_fluid_bag(tmp_path / 'src', 'mcap')
-    assert bag_io.read_channels(import_source(src, tmp_path / 'bag'))['p_head'].samples.size == 500
+    out = import_source(src, tmp_path / 'bag', ImportOptions(sensor_id='p_head'))
+    assert bag_io.read_channels(out)['p_head'].samples.size == 500
 
 
 def test_cli(tmp_path, capsys):
@@ -408,3 +411,115 @@ def test_bad_bag_and_paths(tmp_path):
         import_source(src, tmp_path / 'out', ImportOptions(time_tolerance=2.0))
     assert not (tmp_path / 'out').exists()
     _no_leftovers(tmp_path)
+
+
+# ----------------------------------------------------------------------------- lab dialects (issue 10)
+
+
+def test_underscore_units_several_pressure_channels_and_thrust(tmp_path):
+    p = _pressure_mpa()
+    rows = [f'{i / RATE * 1e3:.6f},{v * 1e3:.9g},{v * 0.9e3:.9g},{i * 1e-3:.9g}' for i, v in enumerate(p)]
+    src = _write_csv(tmp_path / 'lv.csv', 'time_ms,p_head_kPa,p_aft_kPa,thrust_kN', rows)
+    channels = bag_io.read_channels(import_source(src, tmp_path / 'bag'))
+    assert set(channels) == {'p_head', 'p_aft', 'thrust'}
+    np.testing.assert_allclose(channels['p_aft'].samples, p * 0.9e6, rtol=1e-8)
+    np.testing.assert_allclose(channels['thrust'].samples, np.arange(N) * 1.0, rtol=1e-9)
+    assert channels['p_head'].sample_rate == pytest.approx(RATE, rel=1e-6)
+
+
+def test_semicolon_decimal_comma_and_in_unit_headers(tmp_path, capsys):
+    p = _pressure_mpa()
+    rows = [f'{i / RATE:.7f};{v * 10:.6f}'.replace('.', ',') for i, v in enumerate(p)]
+    src = _write_csv(tmp_path / 'dewe.csv', 'Zeit in s;Druck in bar', rows)
+    assert main([str(src), '-o', str(tmp_path / 'bag'), '-q']) == 0
+    assert capsys.readouterr().out.splitlines() == [
+        f"note: {src}: delimiter ';' with decimal commas",
+        f'wrote {tmp_path / "bag"}',
+    ]
+    ch = bag_io.read_channels(tmp_path / 'bag')['Druck']
+    np.testing.assert_allclose(ch.samples, p * 1e6, rtol=1e-6)
+    assert ch.sample_rate == pytest.approx(RATE, rel=1e-5)
+
+
+def test_iso_timestamps_give_rate_and_t0(tmp_path):
+    start = np.datetime64('2024-05-14T12:00:00', 'ns')
+    rows = [f'{start + np.timedelta64(i * 50_000, "ns")},{v:.9g}' for i, v in enumerate(_pressure_mpa())]
+    src = _write_csv(tmp_path / 'iso.csv', 'timestamp,p_head [MPa]', rows)
+    ch = bag_io.read_channels(import_source(src, tmp_path / 'bag'))['p_head']
+    assert ch.sample_rate == pytest.approx(RATE) and ch.t0_ns == int(start.astype(np.int64))
+
+
+def test_time_unit_option_and_low_rate_refusal(tmp_path):
+    rows = _csv_rows(_pressure_mpa(), t_scale=1e3)  # milliseconds, header without a unit
+    src = _write_csv(tmp_path / 'ms.csv', 'time,p_head [MPa]', rows)
+    with pytest.raises(
+        DaqImportError,
+        match=r"^\S*ms.csv: column 'p_head \[MPa\]': implied sample rate 20 Hz \(time column 'time' read "
+        r'in s '
+        r'\(no unit: --time-unit\)\) is below 1000 Hz for a piezoelectric chamber-pressure record; check the '
+        r'time unit \(--time-unit ms or us\) or pass --allow-low-rate$',
+    ):
+        import_source(src, tmp_path / 'bad')
+    ch = bag_io.read_channels(import_source(src, tmp_path / 'ok', ImportOptions(time_unit='ms')))['p_head']
+    assert ch.sample_rate == pytest.approx(RATE, rel=1e-6)
+    low = import_source(src, tmp_path / 'low', ImportOptions(allow_low_rate=True))
+    assert bag_io.read_channels(low)['p_head'].sample_rate == pytest.approx(20.0, rel=1e-6)
+    src2 = _write_csv(tmp_path / 'c.csv', 'time [s],p_head [MPa]', _csv_rows(_pressure_mpa()))
+    with pytest.raises(
+        DaqImportError, match=r"time column 'time \[s\]': header unit s contradicts --time-unit ms"
+    ):
+        import_source(src2, tmp_path / 'c', ImportOptions(time_unit='ms'))
+    # an unrecognised time column name with --time-column: its _ms suffix is still the unit
+    src3 = _write_csv(tmp_path / 'd.csv', 'stamp_ms,p_head [MPa]', rows)
+    ch = bag_io.read_channels(import_source(src3, tmp_path / 'd', ImportOptions(time_column='stamp_ms')))[
+        'p_head'
+    ]
+    assert ch.sample_rate == pytest.approx(RATE, rel=1e-6)
+
+
+def test_time_column_is_not_a_pressure_channel_with_unit(tmp_path):
+    src = _write_csv(tmp_path / 't.csv', 'time_ms,p', _csv_rows(_pressure_mpa(), t_scale=1e3))
+    assert set(bag_io.read_channels(import_source(src, tmp_path / 'bag', ImportOptions(unit='MPa')))) == {'p'}
+
+
+def test_psi_label_on_kpa_values_is_refused(tmp_path):
+    src = _write_csv(tmp_path / 'psi.csv', 't,p_head [psi]', _csv_rows(_pressure_mpa() * 1e3 + 4000.0))
+    with pytest.raises(
+        DaqImportError,
+        match=r"column 'p_head \[psi\]': implausible pressure: peak 11\d\d\d.\d+ psi = 7\.\d+e\+07 Pa, "
+        r'outside '
+        r'1e\+03\.\.6e\+07 Pa for a motor record; did you mean --unit kPa\? \(or --no-plausibility\)$',
+    ):
+        import_source(src, tmp_path / 'bag')
+
+
+def test_latin1_read_with_a_note_and_binary_refused(tmp_path, capsys):
+    src = tmp_path / 'lat.csv'
+    text = '# Prüfstand 3, 23 °C\nt,p_head [MPa]\n' + '\n'.join(_csv_rows(_pressure_mpa())) + '\n'
+    src.write_bytes(text.encode('latin-1'))
+    assert main([str(src), '-o', str(tmp_path / 'bag'), '-q']) == 0
+    assert capsys.readouterr().out.startswith(f'note: {src}: not UTF-8 (byte 4): read as Latin-1\n')
+    binary = tmp_path / 'u16.csv'
+    binary.write_bytes('t,p\n0,1\n'.encode('utf-16'))
+    with pytest.raises(
+        DaqImportError,
+        match=r'^\S*u16.csv: not a text table \(NUL byte at offset 3: binary or UTF-16\); export it as CSV '
+        r'text$',
+    ):
+        import_source(binary, tmp_path / 'b2')
+
+
+def test_finished_bag_file_is_named_after_the_bag_and_leftovers_are_cleaned(tmp_path):
+    from srm_analysis.report import find_runs
+
+    left = tmp_path / '.old.importing-999999999'  # a killed import (no such process)
+    (left / 'old').mkdir(parents=True)
+    (left / 'old' / 'metadata.yaml').write_text('x')
+    alive = tmp_path / f'.busy.importing-{os.getppid()}'  # a running import: kept
+    alive.mkdir()
+    src = _write_csv(tmp_path / 'run.csv', 't,p_head [MPa]', _csv_rows(_pressure_mpa()))
+    out = import_source(src, tmp_path / 'run1')
+    assert sorted(p.name for p in out.iterdir()) == ['metadata.yaml', 'run1.mcap']
+    assert 'importing' not in (out / 'metadata.yaml').read_text()
+    assert not left.exists() and alive.exists()
+    assert find_runs([tmp_path]) == [out]  # hidden directories are not runs

@@ -23,7 +23,7 @@ from srm_stand.bag_io import Channel, FiringInfo, write_canonical_bag
 from srm_stand.errors import BagError, DaqImportError
 from srm_stand.importers.common import FORCE_UNITS, PRESSURE_UNITS, ImportOptions
 
-__all__ = ['IMPORT_STEPS', 'detect_format', 'import_source', 'main']
+__all__ = ['IMPORT_STEPS', 'clean_leftovers', 'detect_format', 'import_source', 'main']
 
 FORMATS = ('auto', 'csv', 'tsv', 'tdms', 'rosbag2', 'rosbag1')
 #: steps import_source announces through its ``progress`` callback (read, check, write)
@@ -94,20 +94,51 @@ def import_source(source: str | Path, output: str | Path, options: ImportOptions
     _check_ids(source, channels)
     info = firing or found_firing or FiringInfo(description=f'imported from {source.name}')
     step(f'write {storage}')
+    # The bag is written as TMP/NAME (so its storage file is NAME.mcap, as the finished bag's)
+    # inside a hidden TMP = .NAME.importing-PID beside the target, then renamed.
     tmp = output.parent / f'.{output.name}.importing-{os.getpid()}'
     try:
         output.parent.mkdir(parents=True, exist_ok=True)
+        clean_leftovers(output.parent)
         if tmp.exists():
             shutil.rmtree(tmp)
-        write_canonical_bag(tmp, channels, firing=info, storage=storage, compress=compress,
+        tmp.mkdir()
+        write_canonical_bag(tmp / output.name, channels, firing=info, storage=storage, compress=compress,
                             block_duration=block_duration)
-        os.rename(tmp, output)   # atomic on one file system; fails if output appeared meanwhile
+        os.rename(tmp / output.name, output)   # atomic on one file system; fails if output appeared
     except (BagError, OSError) as exc:
         raise DaqImportError(f'{output}: cannot write bag ({exc})') from None
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     return output
+
+
+def clean_leftovers(directory: Path) -> list[Path]:
+    """Remove ``.NAME.importing-PID`` directories of imports whose process is gone; returns them.
+
+    A killed import (``kill -9``) leaves its hidden temporary directory behind; directory
+    scans (``srm analyze DIR``, ``srm report DIR``) ignore hidden directories, and the next
+    import into the same directory removes those of dead processes.
+    """
+    removed = []
+    for p in directory.glob('.*.importing-*'):
+        pid = p.name.rpartition('.importing-')[2]
+        if not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)):
+            continue
+        shutil.rmtree(p, ignore_errors=True)
+        removed.append(p)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _check_ids(source: Path, channels: Sequence[Channel]) -> None:
@@ -132,6 +163,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--thrust', metavar='NAME', help='thrust column/channel (default: "thrust"/"force")')
     parser.add_argument('--thrust-unit', help=f'thrust unit ({", ".join(FORCE_UNITS)})')
     parser.add_argument('--time-column', metavar='NAME', help='time column (default: t/time, in s or [ms])')
+    parser.add_argument('--time-unit', choices=('s', 'ms', 'us', 'ns'),
+                        help='unit of a time column whose header gives none (default s)')
+    parser.add_argument('--allow-low-rate', action='store_true',
+                        help='accept a pressure record sampled below 1 kHz')
     parser.add_argument('--sample-rate', type=float, metavar='HZ', help='rate when there is no time column')
     parser.add_argument('--topic', help='pressure topic of a bag (default: auto)')
     parser.add_argument('--thrust-topic', help='thrust topic of a bag (SampleBlock, WrenchStamped, Float64)')
@@ -158,7 +193,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         sample_rate=args.sample_rate, unit=args.unit, thrust_unit=args.thrust_unit, topic=args.topic,
         thrust_topic=args.thrust_topic, sensor_id=args.sensor_id, frame_id=args.frame_id,
         time_tolerance=args.time_tolerance, max_nan_run=args.max_nan_run,
-        plausibility=not args.no_plausibility, t0=args.t0)
+        plausibility=not args.no_plausibility, t0=args.t0, time_unit=args.time_unit,
+        allow_low_rate=args.allow_low_rate)
     firing = None
     if args.motor or args.propellant or args.scenario or args.description is not None:
         firing = FiringInfo(motor=args.motor, propellant=args.propellant,
@@ -189,6 +225,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if bar is not None:
         bar.update(1)
         bar.close()
+    for note in dict.fromkeys(options.notes):
+        print(f'note: {note}')
     print(f'wrote {out}')
     return 0
 

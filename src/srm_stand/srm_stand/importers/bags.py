@@ -23,10 +23,12 @@ from srm_stand.importers.common import (
     ImportOptions,
     check_nan_runs,
     check_plausible_pressure,
+    check_plausible_rate,
     force_factor,
     pressure_factor,
     uniform_rate,
 )
+from srm_stand.pressure_sources import sensor_id_for
 
 __all__ = ['PRESSURE_TYPES', 'read_bag']
 
@@ -125,11 +127,13 @@ def _per_sample(src: _Source, topic: str, msgtype: str, options: ImportOptions, 
     where = f'{src.path}: topic {topic}'
     times: list[int] = []
     values: list[float] = []
+    frames: set[str] = set()
     for log_ns, msg in src.messages(topic):
         if msgtype == FLUID_PRESSURE:
             stamp = _stamp_ns(msg)
             times.append(stamp or log_ns)
             values.append(float(msg.fluid_pressure))
+            frames.add(str(msg.header.frame_id))
         elif msgtype == WRENCH:
             stamp = _stamp_ns(msg)
             times.append(stamp or log_ns)
@@ -157,7 +161,13 @@ def _per_sample(src: _Source, topic: str, msgtype: str, options: ImportOptions, 
         check_nan_runs(x, where=where, max_run=options.max_nan_run, what='message')
         if options.plausibility:
             check_plausible_pressure(x, unit=unit, where=where)
-        sid, quantity, si = options.sensor_id or 'p_head', 'pressure', 'Pa'
+        check_plausible_rate(rate, where=where, how='message times', options=options)
+        # the message's frame_id is kept; with the topic it names the sensor (as srm analyze does)
+        frame = sorted(frames)[0] if len(frames) == 1 else ''
+        sid, quantity, si = options.sensor_id or sensor_id_for(topic, frame), 'pressure', 'Pa'
+        return Channel(sensor_id=sid, frame_id=options.frame_id or frame, quantity=quantity, unit=si,
+                       sample_rate=rate, t0_ns=round(options.t0 * 1e9) if options.t0 is not None
+                       else int(t_ns[0]), samples=x)
     else:
         unit = 'N'
         if msgtype == FLOAT64:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -16,11 +16,14 @@ from srm_stand.errors import DaqImportError
 
 __all__ = [
     'FORCE_UNITS',
+    'MIN_PRESSURE_RATE',
     'PLAUSIBLE_PA',
     'PRESSURE_UNITS',
+    'TIME_UNITS',
     'ImportOptions',
     'check_nan_runs',
     'check_plausible_pressure',
+    'check_plausible_rate',
     'force_factor',
     'pressure_factor',
     'split_header_unit',
@@ -35,9 +38,16 @@ PRESSURE_UNITS: dict[str, float] = {
 FORCE_UNITS: dict[str, float] = {'N': 1.0, 'kN': 1e3, 'lbf': 4.4482216152605}
 
 #: Plausible range of max |p| of a motor record, Pa: below 1 kPa the unit is almost surely
-#: wrong (MPa values read as Pa), above 1 GPa no propellant chamber exists (SRM chambers
-#: run at 1-30 MPa). `--no-plausibility` skips the check.
-PLAUSIBLE_PA = (1e3, 1e9)
+#: wrong (MPa values read as Pa); above 60 MPa too (SRM chambers run at 1-30 MPa; the
+#: paper's DB motors below about 20 MPa, high-pressure tactical motors reach 40 MPa): a
+#: psi-labelled column holding kPa is 6.9 times too high. `--no-plausibility` skips it.
+PLAUSIBLE_PA = (1e3, 6e7)
+#: Lowest plausible rate of a chamber-pressure record, Hz: piezoelectric transducers are
+#: sampled at 5-200 kHz; below 1 kHz the time unit is almost surely wrong (milliseconds
+#: read as seconds). `--allow-low-rate` accepts it.
+MIN_PRESSURE_RATE = 1000.0
+#: seconds per time unit (``--time-unit``, header units)
+TIME_UNITS: dict[str, float] = {'s': 1.0, 'ms': 1e-3, 'us': 1e-6, 'µs': 1e-6, 'ns': 1e-9, 'min': 60.0}
 
 
 @dataclass(slots=True)
@@ -58,6 +68,9 @@ class ImportOptions:
     max_nan_run: int = 3
     plausibility: bool = True
     t0: float | None = None
+    time_unit: str | None = None
+    allow_low_rate: bool = False
+    notes: list[str] = field(default_factory=list)  # what the readers had to assume (printed)
 
 
 def _lookup(table: dict[str, float], unit: str, kind: str, where: str) -> float:
@@ -79,20 +92,37 @@ def force_factor(unit: str, where: str) -> float:
 
 def canonical_unit(unit: str) -> str:
     """The spelling of ``unit`` used in the tables above (``mpa`` -> ``MPa``), else as given."""
-    for name in (*PRESSURE_UNITS, *FORCE_UNITS, 's', 'ms', 'us'):
+    for name in (*PRESSURE_UNITS, *FORCE_UNITS, *TIME_UNITS):
         if name.lower() == unit.strip().lower():
             return name
     return unit.strip()
 
 
 _UNIT_RE = re.compile(r'^\s*(?P<name>.*?)\s*[\[(](?P<unit>[^\])]*)[\])]\s*$')
+_IN_RE = re.compile(r'^\s*(?P<name>.*?)\s+in\s+(?P<unit>\S+)\s*$', re.IGNORECASE)
+
+
+def _known_unit(unit: str) -> bool:
+    u = unit.strip().lower()
+    return any(u == k.lower() for k in (*PRESSURE_UNITS, *FORCE_UNITS, *TIME_UNITS))
 
 
 def split_header_unit(header: str) -> tuple[str, str | None]:
-    """``'p_head [MPa]'`` or ``'p_head (MPa)'`` -> ``('p_head', 'MPa')``; no unit -> None."""
+    """Name and unit of a column header; no unit -> None.
+
+    ``'p_head [MPa]'``, ``'p_head (MPa)'`` (any unit text), ``'p_head in MPa'``,
+    ``'p_head_MPa'`` / ``'time_ms'`` (an underscore suffix that is a known pressure, force or
+    time unit: ``p_head`` stays a name) all give ``('p_head', 'MPa')`` etc.
+    """
     match = _UNIT_RE.match(header)
     if match:
         return match.group('name'), match.group('unit').strip()
+    match = _IN_RE.match(header)
+    if match and _known_unit(match.group('unit')):
+        return match.group('name'), match.group('unit').strip()
+    name, sep, suffix = header.strip().rpartition('_')
+    if sep and name and _known_unit(suffix):
+        return name, suffix
     return header.strip(), None
 
 
@@ -164,6 +194,20 @@ def check_nan_runs(x: np.ndarray, *, where: str, max_run: int, line_of: Callable
                            f'(more than {max_run} allowed)')
 
 
+def check_plausible_rate(rate: float, *, where: str, how: str, options: ImportOptions) -> None:
+    """Reject a pressure record below :data:`MIN_PRESSURE_RATE` unless ``--allow-low-rate``.
+
+    ``how`` says where the rate came from (e.g. ``"time column 'time' in s"``).
+    """
+    if options.allow_low_rate or rate >= MIN_PRESSURE_RATE:
+        return
+    raise DaqImportError(
+        f'{where}: implied sample rate {rate:.6g} Hz ({how}) is below {MIN_PRESSURE_RATE:g} Hz for a '
+        f'piezoelectric chamber-pressure record; check the time unit (--time-unit ms or us) '
+        f'or pass --allow-low-rate'
+    )
+
+
 def check_plausible_pressure(p_pa: np.ndarray, *, unit: str, where: str) -> None:
     """Reject a channel whose largest |p| (Pa) is outside :data:`PLAUSIBLE_PA`, with a hint."""
     peak = float(np.nanmax(np.abs(p_pa))) if np.isfinite(p_pa).any() else 0.0
@@ -171,7 +215,7 @@ def check_plausible_pressure(p_pa: np.ndarray, *, unit: str, where: str) -> None
     if lo <= peak <= hi:
         return
     raw = peak / PRESSURE_UNITS[canonical_unit(unit)]
-    fits = [u for u, f in PRESSURE_UNITS.items() if 1e5 <= raw * f <= 1e8]
+    fits = [u for u, f in PRESSURE_UNITS.items() if 1e5 <= raw * f <= hi]
     hint = f'; did you mean --unit {fits[0]}?' if fits else ''
     raise DaqImportError(
         f'{where}: implausible pressure: peak {raw:.6g} {canonical_unit(unit)} = {peak:.6g} Pa, outside '
