@@ -11,7 +11,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = {
-    'srm_stand': ['replay_node', 'recorder_node', 'foxglove_bridge_node', 'srm'],
+    'srm_stand': ['replay_node', 'recorder_node', 'foxglove_bridge_node', 'acquire_node', 'srm'],
     'srm_analysis': ['analysis_node'],
     'srm_flight': ['flight_node'],
 }

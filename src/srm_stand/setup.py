@@ -27,6 +27,7 @@ setup(
     entry_points={
         'console_scripts': [
             'replay_node = srm_stand.replay_node:main',
+            'acquire_node = srm_stand.acquire_node:main',
             'recorder_node = srm_stand.recorder_node:main',
             'foxglove_bridge_node = srm_stand.foxglove_bridge_node:main',
             'srm = srm_stand.cli:main',

@@ -436,3 +436,34 @@ def test_several_channels_manual_recording_and_gap_diagnostics(tmp_path: Path) -
         summary['reason'] == 'manual' and not summary['complete'] and summary['samples_missing'] == 200 + 50
     )
     assert read_channels(bags[0])['p_aft'].gaps == [(3000, 100)]
+
+
+def test_params_file_holds_every_default_and_loads(tmp_path: Path) -> None:
+    import yaml
+
+    from srm_stand.acquire_node import PARAMETERS
+
+    path = ROOT / 'src' / 'srm_stand' / 'config' / 'acquire_node.yaml'
+    values = yaml.safe_load(path.read_text())['acquire_node']['ros__parameters']
+    assert set(values) == {k for k, (d, _, _) in PARAMETERS.items() if not isinstance(d, list)}
+    for name, value in values.items():
+        default = PARAMETERS[name][0]
+        assert value == default and type(value) is type(default), name
+    # the node starts from it (and says so in one line when a value is out of range)
+    bad = subprocess.run(
+        [
+            sys.executable,
+            '-m',
+            'srm_stand.acquire_node',
+            '--ros-args',
+            '--params-file',
+            str(path),
+            '-p',
+            'pre:=-1.0',
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert bad.returncode == 2 and bad.stderr.count('\n') == 1 and 'pre' in bad.stderr
