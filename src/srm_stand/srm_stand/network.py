@@ -274,9 +274,17 @@ def _config_dirs() -> list[Path]:
 
 def local_profile_path() -> Path:
     """The shipped loopback-only Fast DDS profile (``config/fastdds_local.xml``)."""
+    from xml.etree import ElementTree
+
     for folder in _config_dirs():
         path = folder / LOCAL_PROFILE_NAME
         if path.is_file():
+            # Fast DDS falls back to its defaults (every interface, multicast) when a profile
+            # does not parse, with only a log line: refuse a broken profile instead.
+            try:
+                ElementTree.parse(path)
+            except ElementTree.ParseError as exc:
+                raise NetworkError(f'{path}: not valid XML ({exc}); Fast DDS would ignore it') from None
             return path
     raise NetworkError(f'{LOCAL_PROFILE_NAME} not found in {", ".join(str(d) for d in _config_dirs())}')
 
