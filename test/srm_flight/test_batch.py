@@ -101,3 +101,22 @@ def test_bad_batch_inputs(rocket) -> None:
     inp = SampleInputs.nominal(rocket, 1, elevation_deg=45.0)
     with pytest.raises(FlightInputError, match=r'initial_speed must be > 0 m/s'):
         BatchFlight(rocket, BatchThrust([], np.zeros((1, 0))), inp, rail=False)
+
+
+def test_scalar_loop_equals_the_array_loop(rocket, curve) -> None:
+    """srm fly and the live node run the float loop (n <= 4): it is the array loop's computation."""
+    from srm_flight.dispersion import load_spec, sample_inputs
+
+    spec = load_spec(rocket)
+    inp = sample_inputs(rocket, spec, n=3, elevation_deg=35.0, T_meas=288.0, seed=9).inputs
+    thrust = BatchThrust(curve.t, curve.F, burnout=curve.burnout_time)
+    out = {}
+    for scalar in (True, False):
+        b = BatchFlight(rocket, thrust, inp, scalar=scalar, wind_profile=spec.wind_profile)
+        b.declare_burnout(curve.burnout_time)
+        out[scalar] = b.run()
+    # libm and numpy may round cos/atan2 of the gusts one ulp apart: 1e-8 with wind and gusts
+    # (the windless flights of srm fly agree to ~1e-13)
+    for key in ('range', 'apogee', 'max_alpha', 'max_alpha_time', 'flight_time', 'rail_exit_speed'):
+        a, v = getattr(out[True], key), getattr(out[False], key)
+        assert np.max(np.abs(a - v)) <= 1e-8 * np.max(np.abs(v)), key

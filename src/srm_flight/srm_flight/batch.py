@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 from scipy.integrate import RK45
 
+from srm_flight._scalar import SCALAR_MAX, advance_scalar
 from srm_flight.atmosphere import G0, R_EARTH, isa
 from srm_flight.dynamics import ModelOptions, State
 from srm_flight.errors import AeroTableWarning, FlightInputError
@@ -383,6 +384,9 @@ class BatchFlight:
         Per-sample time at which to stop integrating (e.g. a short probe flight), s.
     record_samples : int, optional
         Record the grid for the first ``record_samples`` samples only (default: all).
+    scalar : bool
+        With at most ``_scalar.SCALAR_MAX`` samples, run the same step loop in plain floats
+        (:mod:`srm_flight._scalar`; ~10x faster for one flight); False: always the array loop.
     """
 
     def __init__(
@@ -399,8 +403,10 @@ class BatchFlight:
         record_events: bool = False,
         t_stop: np.ndarray | None = None,
         record_samples: int | None = None,
+        scalar: bool = True,
     ) -> None:
         self.rocket = rocket
+        self.scalar = bool(scalar)
         self.thrust = thrust
         self.inp = inputs
         self.options = o = options or ModelOptions()
@@ -785,6 +791,9 @@ class BatchFlight:
         ``t_max``: samples still flying at this time are marked ``no impact``.
         """
         t_end_a = np.minimum(np.broadcast_to(np.asarray(t_end, float), (self.n,)), self.t_stop)
+        if self.scalar and self.n <= SCALAR_MAX:
+            advance_scalar(self, t_end_a, t_max)
+            return
         rtol = self.rtol
         atol = self.atol
         while True:

@@ -37,7 +37,7 @@ PROBE_TIPOFF = 0.01
 #: The critical period ends when the response envelope has fallen to this fraction of its peak.
 DECAY_FACTOR = 1.0 / math.e
 #: The probe flies this long after ignition, s.
-PROBE_WINDOW = 20.0
+PROBE_WINDOW = 10.0
 
 
 @dataclass(frozen=True, slots=True)
