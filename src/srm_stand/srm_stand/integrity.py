@@ -1193,12 +1193,15 @@ def _fast_batch(items: Sequence[tuple[Any, dict[int, Any] | None]], schemas: dic
                 ch = _parse_channel(view, x, y)
                 channels[ch.id] = ch
     inner = bounds[1:-1]
-    if len(inner) and not np.all(np.isin(inner, np.concatenate((offs, np.asarray(walked, dtype=np.int64))))):
-        return None   # chunk boundaries must fall on record starts
+    if len(inner):   # chunk boundaries must fall on record starts
+        at = np.minimum(np.searchsorted(offs, inner), len(offs) - 1)
+        off_record = offs[at] != inner
+        if off_record.any() and not set(inner[off_record].tolist()) <= set(walked):
+            return None
     inf_cache: dict[int, Any] = {}
     count: dict[str, int] = {}
     found: list[tuple[str, Any]] = []
-    for cid in np.unique(cids).tolist():
+    for cid in sorted({c for _, index in items for c in index}):
         ch = channels.get(cid)
         if ch is None:
             raise _BadRecordError(f'message on unknown channel {cid}')
@@ -1236,9 +1239,11 @@ def _fast_sample_blocks(records: Any, u8: Any, d0: Any, d1: Any, logs: Any, *, t
     def field(starts: Any, width: int, dtype: str) -> Any:
         return np.ascontiguousarray(u8[starts[:, None] + np.arange(width)]).view(dtype).ravel()
 
-    isinf_by_residue = inf_cache     # byte residue -> cumulated inf flags (None: no inf at all)
+    isinf_by_residue = inf_cache     # byte residue -> float64 indexes of the batch that are inf
     lengths = d1 - d0
-    for length in np.unique(lengths).tolist():
+    same_length = len(lengths) and np.all(lengths == lengths[0])
+    distinct = [int(lengths[0])] if same_length else np.unique(lengths).tolist()
+    for length in distinct:
         todo = np.nonzero(lengths == length)[0]
         while len(todo):
             r0 = int(todo[0])
@@ -1261,17 +1266,19 @@ def _fast_sample_blocks(records: Any, u8: Any, d0: Any, d1: Any, logs: Any, *, t
             n = layout['count']
             if n:
                 s0 = g0 + layout['samples']
-                for r in np.unique(s0 % 8).tolist():
+                res8 = s0 % 8
+                residues = [int(res8[0])] if np.all(res8 == res8[0]) else np.unique(res8).tolist()
+                for r in residues:
                     if r not in isinf_by_residue:   # the whole batch read as float64 from byte r
                         k = (len(u8) - r) // 8
                         flags = np.isinf(np.frombuffer(records, dtype='<f8', count=k, offset=r))
-                        isinf_by_residue[r] = np.concatenate(([0], np.cumsum(flags))) if flags.any() else None
-                    cs = isinf_by_residue[r]
-                    if cs is None:
+                        isinf_by_residue[r] = np.flatnonzero(flags)
+                    hits = isinf_by_residue[r]
+                    if not len(hits):
                         continue
-                    sel = s0[s0 % 8 == r]
-                    k0 = (sel - r) // 8
-                    if np.any(cs[k0 + n] - cs[k0]):
+                    k0 = np.sort((s0[res8 == r] - r) // 8)
+                    j = np.searchsorted(k0, hits, side='right') - 1   # the block each inf could be in
+                    if np.any((j >= 0) & (hits < k0[np.maximum(j, 0)] + n)):
                         raise _BadRecordError(f'{topic}: SampleBlock: infinite sample')
             arr = np.stack([logs[group].astype(np.int64), first, np.full(len(group), n, dtype=np.int64)],
                            axis=1)
