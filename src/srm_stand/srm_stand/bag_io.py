@@ -435,16 +435,16 @@ def iter_raw(reader: Any, topics: Iterable[str], *, start_ns: int | None = None,
 
 
 def _sqlite_checked(messages: Iterator[Any], bag: Any, storage: Any) -> Iterator[Any]:
-    import sqlite3
-
+    """A storage read by rosbags itself (SQLite3, unchunked MCAP): its failures are damage."""
     try:
         yield from messages
-    except sqlite3.Error as exc:
+    except Exception as exc:  # sqlite3.DatabaseError, rosbags' ReaderError, struct.error, ...
         from srm_stand.integrity import DamagedSpan, damage_message
 
         path = Path(getattr(storage, 'path', bag))
-        span = DamagedSpan(str(path), 0, path.stat().st_size if path.exists() else 0,
-                           f'SQLite: {str(exc).splitlines()[0]}')
+        kind = 'SQLite' if path.suffix == '.db3' else type(exc).__name__
+        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        span = DamagedSpan(str(path), 0, path.stat().st_size if path.exists() else 0, f'{kind}: {text}')
         raise DamagedBagError(damage_message(bag, [span], None, skip_hint=False), path=bag,
                               spans=(span,)) from None
 
