@@ -1651,6 +1651,11 @@ def salvage_file(path: Path, rosbag2_metadata: dict[str, Any], *, backup: bool =
                 _take(recs, found, schemas, channels, batch)
                 out.messages(batch, compression=_compression_of(mm, cut_at) or '')
         report.dropped_bytes = sum(max(0, sp.end_offset - sp.offset) for sp in check.spans)
+        if report.kept_span is not None:   # a cut: what was lost starts after the last message kept
+            import dataclasses
+
+            report.spans = [dataclasses.replace(sp, start_ns=max(sp.start_ns or 0, report.kept_span[1]))
+                            if sp.end_ns is None and sp.lost_messages != 0 else sp for sp in report.spans]
         out.finish({'serialized_metadata': _dump_yaml(rosbag2_metadata).strip()})
         sink.fsync()
     except OSError as exc:
