@@ -27,7 +27,7 @@ import itertools
 import math
 import os
 import warnings
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -813,3 +813,55 @@ def describe_spec(spec: DispersionSpec, *, measured_noise: float = 0.0) -> list[
         d = spec.dist(name)
         rows.append({'input': name, 'dist': d.dist, 'mean': d.mean, 'sigma': d.std, 'unit': _UNITS[name]})
     return rows
+
+
+def node_dispersion(
+    rocket_name: str,
+    t: Sequence[float],
+    F: Sequence[float],
+    *,
+    burnout_time: float,
+    elevation_deg: float,
+    n: int,
+    seed: int,
+    T_meas: float | None,
+    confidence: float,
+) -> dict[str, Any]:
+    """The flight node's dispersion at burnout (run in a worker process; no rclpy).
+
+    ``t``, ``F``: the measured thrust from ignition (the node's table); returns the fields
+    of :class:`srm_interfaces/FlightSummary` ``range_mean`` ... ``fraction_not_completed``
+    (NaN when too few flights completed) and ``elapsed_s``.
+    """
+    from srm_flight.rocket import load_rocket
+
+    rocket = load_rocket(rocket_name)
+    curve = ThrustCurve(
+        t=np.asarray(t, float), F=np.asarray(F, float), source='node', burnout_time=float(burnout_time)
+    )
+    if T_meas is not None and not (223.0 <= T_meas <= 323.0):
+        T_meas = None
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore')
+        d = run_dispersion(
+            rocket, curve, elevation_deg=elevation_deg, n=n, seed=seed, T_meas=T_meas, workers=1
+        )
+        s = d.summary(confidence=confidence, bootstrap=200)
+    nan = math.nan
+    rng = s.get('range_m', {})
+    apo = s.get('apogee_m', {})
+    si = s.get('safety_interval', {})
+    return {
+        'dispersion_samples': int(n),
+        'dispersion_confidence': float(confidence),
+        'range_mean': rng.get('mean', nan),
+        'range_sigma': rng.get('sigma', nan),
+        'safety_range_low': si.get('low', nan),
+        'safety_range_high': si.get('high', nan),
+        'apogee_mean': apo.get('mean', nan),
+        'apogee_sigma': apo.get('sigma', nan),
+        'max_alpha_q99865': math.radians(s['max_alpha_deg']['q99865']) if 'max_alpha_deg' in s else nan,
+        'fraction_unstable': s['fraction_unstable'],
+        'fraction_not_completed': s['fraction_not_completed'],
+        'elapsed_s': d.elapsed,
+    }
