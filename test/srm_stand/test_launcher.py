@@ -475,3 +475,12 @@ def test_soak_under_load_same_result_nothing_lost(tmp_path: Path) -> None:
     assert counts[0] == counts[1]
     assert all(t['published'] == t['recorded'] for r in runs for t in r['topics']
                if t['published'] is not None)
+
+
+def test_replay_remap_parameter_of_a_topic_not_in_the_bag_is_a_warning(tmp_path: Path) -> None:
+    source = _make_bag(tmp_path / 'source', seconds=0.2)
+    proc = subprocess.run([sys.executable, '-m', 'srm_stand.cli', 'play', str(source), '--rate', '0',
+                           '--ros-args', '-p', "remap:=['/not/there:=/x']"],
+                          capture_output=True, text=True, timeout=60, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert "parameter 'remap': /not/there is not a topic of" in proc.stderr + proc.stdout

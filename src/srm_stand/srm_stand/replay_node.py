@@ -192,6 +192,9 @@ class ReplayNode(GraphNode):
         p = self._params
         remaps = parse_remaps(self._list_param('remap'))
         remaps = {_abs(k): v for k, v in remaps.items()}
+        for src in sorted(set(remaps) - {_abs(t) for t in self.bag.topics}):
+            self.get_logger().warning(f"parameter 'remap': {src} is not a topic of {self.bag.path}; "
+                                      f'{src}:={remaps[src]} does nothing')
         only = {_abs(t) for t in self._list_param('topics')}
         excluded = {_abs(t) for t in self._list_param('exclude_topics')}
         unknown = only - {_abs(t) for t in self.bag.topics}
