@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import socket
-import threading
 import time
 
 import numpy as np
@@ -284,9 +283,15 @@ def test_bad_source_urls() -> None:
         blocker.close()
     with pytest.raises(DaqError, match=r'127.0.0.1:1: cannot connect'):
         DaqSender('tcp://127.0.0.1:1', CH, connect_timeout=0.1)
+    lst = socket.socket()
+    lst.bind(('127.0.0.1', 0))
+    lst.listen()
+    tx = DaqSender(f'tcp://127.0.0.1:{lst.getsockname()[1]}', CH)   # connected from the backlog
+    conn, _ = lst.accept()           # a quiet receiver: the connection stays open
     with pytest.raises(DaqError, match=r'samples of shape \(10,\), expected \(n, 2\)'):
-        lst = socket.socket()
-        lst.bind(('127.0.0.1', 0))
-        lst.listen()
-        threading.Thread(target=lst.accept, daemon=True).start()
-        DaqSender(f'tcp://127.0.0.1:{lst.getsockname()[1]}', CH).send(np.ones(10))
+        tx.send(np.ones(10))
+    with pytest.raises(DaqError, match=r"no channel 'p_x' in this stream \(p_head, thrust\)"):
+        tx.send({'p_x': np.ones(3)})
+    tx.drop_connection()
+    conn.close()
+    lst.close()
