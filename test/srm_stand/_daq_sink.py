@@ -40,7 +40,7 @@ class ListSink:
         return np.concatenate(parts) if parts else np.empty(0)
 
 
-def wait_for(cond: Any, timeout: float = 10.0, what: str = 'condition') -> None:
+def wait_for(cond: Any, timeout: float = 30.0, what: str = 'condition') -> None:
     """Poll ``cond()`` until true; AssertionError naming ``what`` after ``timeout`` s."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:

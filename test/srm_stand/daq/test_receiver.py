@@ -134,6 +134,22 @@ def test_absurd_counts_inside_a_session_keep_what_was_received() -> None:
     assert len(sink.samples('p_head')) == 3 * 200 + 200
 
 
+def test_sender_silent_after_hello_is_closed_data_kept() -> None:
+    acq, sink = _acq(idle_timeout=0.5)
+    try:
+        tx = DaqSender(acq.url, CH)
+        for k in range(3):
+            tx.send(_signal(k))
+        wait_for(lambda: any('silent for 0.5 s' in t for t in sink.texts()), what='idle timeout')
+        with pytest.raises(DaqError, match=r'silent for 0.5 s; connection closed'):
+            for k in range(3, 100):
+                tx.send(_signal(k))
+                time.sleep(0.01)
+    finally:
+        acq.stop()
+    assert len(sink.samples('p_head')) == 600 and acq.stats()['samples_missing'] == 0
+
+
 def test_silent_sender_times_out_and_second_sender_is_refused() -> None:
     acq, sink = _acq(hello_timeout=0.3)
     try:
