@@ -80,3 +80,28 @@ def test_bad_arguments_are_one_line() -> None:
     assert r.returncode == 1 and 'tcp://127.0.0.1:1: cannot connect' in r.stderr
     r = _run('sprm01_313K_hf', '--to', 'tcp://127.0.0.1:1', '--drop-frames', 'x')
     assert r.returncode == 2 and "--drop-frames: 'x' is not a list of integers" in r.stderr
+
+
+def test_reconnect_injection_gives_an_exact_reconnect_gap() -> None:
+    sink = ListSink()
+    acq = Acquisition('tcp://127.0.0.1:0', sink)
+    acq.start()
+    try:
+        r = _run(
+            'sprm01_313K_hf',
+            '--to',
+            acq.url,
+            '--rate',
+            '0',
+            '--reconnect-at',
+            '20',
+            '--lose-on-reconnect',
+            '2',
+        )
+        assert r.returncode == 0, r.stderr
+        wait_for(lambda: acq.assembler.session_id is None and acq.wait_idle(0.1), what='BYE')
+    finally:
+        acq.stop()
+    gaps = [(g.sensor_id, g.index, g.missing, g.reason, g.frames) for g in sink.gaps]
+    assert gaps == [('p_head', 4000, 400, 'reconnect', 2), ('thrust', 4000, 400, 'reconnect', 2)]
+    assert acq.stats()['sessions'] == 1 and acq.stats()['records'] == 1
