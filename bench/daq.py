@@ -9,9 +9,10 @@ the issue's 10 minutes). Writes the ``daq`` section of docs/benchmarks.md.
    sample received, no gap, no lost frame) and the recorder's message count = blocks
    published. Block arrival to verdict: for each ``/analysis/status`` (received by a probe
    in this process) the block that completed its frame (the one holding sample
-   ``centre + L - 1``, ``L`` = the analysis' look-ahead, the smallest offset seen) and the
-   time the acquisition node published that block (its ``timing_file``); latency = status
-   receipt - block publication. Memory: RSS of every node process every 5 s.
+   ``centre + L - 1``, ``L`` = the analysis' look-ahead, the smallest offset seen); latency =
+   status receipt - the time the DAQ sent that block's last sample (the whole chain: socket,
+   acquisition node, DDS, analysis), and separately - the time the acquisition node published
+   it (its ``timing_file``). Memory: RSS of every node process every 5 s.
 2. **Ingest alone**: 16 channels x R float32 into ``srm run --source --no-analysis
    --no-flight`` (acquisition + recorder), R = 200 kHz, then higher until a run loses a
    sample or the sender cannot keep live pace; the largest clean R is the maximum
@@ -271,19 +272,20 @@ def _latency(
             need = centre + look - 1
             j = np.searchsorted(idx, need, side='right') - 1
             if j >= 0:
-                lat.append((recv - ns[j]) / 1e9)
+                due = t0_ns + (int(idx[j]) + block_n) * 1e9 / fs  # its last sample left the DAQ
+                lat.append(((recv - due) / 1e9, (recv - ns[j]) / 1e9))
+    if not lat:
+        return {'n': 0}
     a = np.array(lat)
-    return (
-        {
-            'n': int(a.size),
-            'lookahead_samples': look,
-            'p50_s': float(np.percentile(a, 50)),
-            'p99_s': float(np.percentile(a, 99)),
-            'max_s': float(a.max()),
-        }
-        if a.size
-        else {'n': 0}
-    )
+    return {
+        'n': len(a),
+        'lookahead_samples': look,
+        'p50_s': float(np.percentile(a[:, 0], 50)),
+        'p99_s': float(np.percentile(a[:, 0], 99)),
+        'max_s': float(a[:, 0].max()),
+        'pub_p50_s': float(np.percentile(a[:, 1], 50)),
+        'pub_p99_s': float(np.percentile(a[:, 1], 99)),
+    }
 
 
 def graph_run(seconds: float, out: Path, block: float = 0.01, frame: float = 0.01) -> dict[str, object]:
@@ -326,6 +328,18 @@ def graph_run(seconds: float, out: Path, block: float = 0.01, frame: float = 0.0
     acq = json.loads((out / 'acq.json').read_text())
     timing = dict(np.load(timing_file))
     lat = _latency(probe.rows if probe else [], timing, sent['t0_ns'], fs, round(block * fs))
+    # the acquisition node's own share: last sample of a block due at the sender -> block published
+    own = (
+        np.concatenate(
+            [
+                timing[f'{k[:-6]}.ns'] - (sent['t0_ns'] + (timing[k] + round(block * fs)) * 1e9 / fs)
+                for k in timing
+                if k.endswith('.index')
+            ]
+        )
+        / 1e9
+    )
+    lat['acquire_p50_s'], lat['acquire_p99_s'] = float(np.percentile(own, 50)), float(np.percentile(own, 99))
     mem = {}
     if len(rss) >= 4:
         q = max(1, len(rss) // 4)
@@ -468,9 +482,19 @@ def main() -> int:
             f'| sender lag behind live pace: max, at the end | {s["max_lag_s"] * 1e3:.1f} ms, '
             f'{s["end_lag_s"] * 1e3:.1f} ms | small |',
         ]
+        if 'acquire_p99_s' in lat:
+            lines.append(
+                f'| of which the acquisition node (block due at the sender -> published): p50, p99 | '
+                f'{lat["acquire_p50_s"] * 1e3:.1f}, {lat["acquire_p99_s"] * 1e3:.1f} ms | |'
+            )
         if lat.get('n'):
             lines.append(
-                f'| block arrival to verdict over {lat["n"]} statuses: p50, p99, max | '
+                f'| block published by the acquisition node to verdict: p50, p99 | '
+                f'{lat["pub_p50_s"] * 1e3:.1f}, {lat["pub_p99_s"] * 1e3:.1f} ms | |'
+            )
+            lines.append(
+                f'| block arrival (its last sample sent by the DAQ) to verdict, {lat["n"]} statuses: '
+                'p50, p99, max | '
                 f'{lat["p50_s"] * 1e3:.1f}, {lat["p99_s"] * 1e3:.1f}, {lat["max_s"] * 1e3:.1f} ms | '
                 f'p99 < 20 ms {"(met)" if lat["p99_s"] < 0.02 else "(NOT met)"} |'
             )
