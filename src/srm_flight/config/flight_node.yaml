@@ -11,3 +11,7 @@ flight:
     burnout_hold_s: 0.05         # ... for this long, s
     stream_timeout_s: 0.5        # or when /stand/thrust is silent this long (wall), s
     max_gap_s: 0.05              # thrust time steps longer than this are reported, s
+    dispersion_samples: 200      # Monte Carlo samples after burnout (0 = none) [0, 5000]
+    dispersion_seed: 0           # its random seed
+    dispersion_confidence: 0.9973  # share of impacts in the safety interval of /flight/summary
+    dispersion_timeout_s: 120.0  # give the dispersion up after this long (wall), s

@@ -331,6 +331,16 @@ def advance_scalar(b: BatchFlight, t_end_a: np.ndarray, t_max: float) -> None:
             rail = bool(b.on_rail[i])
             burned = bool(b.burned[i])
             cutoff = float(b.cutoff[i])
+            tol = 1e-12 * max(1.0, abs(t))
+            if t_end - t <= tol:  # already there but for rounding (live chunks): no step
+                t = t_end
+                break
+            if not burned and 0.0 < cutoff - t <= tol:  # burnout declared a rounding error ahead
+                b.t[i] = t
+                b.Y[:, i] = Y
+                b.cutoff[i] = t
+                b._burnout(i)
+                continue
             if b.need_k1[i]:
                 K1, _, _ = rhs(t, Y, rail, burned, cutoff, None)
                 b.need_k1[i] = False

@@ -797,6 +797,19 @@ class BatchFlight:
         rtol = self.rtol
         atol = self.atol
         while True:
+            tol = 1e-12 * np.maximum(1.0, np.abs(self.t))
+            # already at t_end but for rounding (live chunks): there, without a step
+            near = (self.status == RUNNING) & (self.t < t_end_a) & (t_end_a - self.t <= tol)
+            self.t[near] = t_end_a[near]
+            # burnout declared a rounding error ahead: burn out now
+            for i in np.flatnonzero(
+                (self.status == RUNNING)
+                & ~self.burned
+                & (self.cutoff > self.t)
+                & (self.cutoff - self.t <= tol)
+            ):
+                self.cutoff[i] = self.t[i]
+                self._burnout(i)
             run = (self.status == RUNNING) & (self.t < t_end_a)
             c = np.flatnonzero(run)
             if len(c) == 0:

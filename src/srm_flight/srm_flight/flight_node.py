@@ -28,7 +28,7 @@ from typing import Any
 import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.msg import Path
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from srm_flight.atmosphere import isa_scalar
@@ -115,6 +115,34 @@ class FlightNode(GraphNode):
         self.declare_parameter(
             'max_gap_s', 0.05, _fp('thrust time steps longer than this are reported, s', 1e-4, 10.0)
         )
+        # issue 13: a dispersion around the measured thrust, after the deterministic summary
+        self.declare_parameter(
+            'dispersion_samples',
+            200,
+            ParameterDescriptor(
+                description='Monte Carlo samples flown after burnout (0 = none); /flight/summary is '
+                're-published with the dispersion fields',
+                integer_range=[IntegerRange(from_value=0, to_value=5000, step=1)],
+            ),
+        )
+        self.declare_parameter(
+            'dispersion_seed',
+            0,
+            ParameterDescriptor(
+                description='random seed of the dispersion',
+                integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)],
+            ),
+        )
+        self.declare_parameter(
+            'dispersion_confidence',
+            0.9973,
+            _fp('share of the impacts inside the safety interval of /flight/summary', 0.5, 0.99999),
+        )
+        self.declare_parameter(
+            'dispersion_timeout_s',
+            120.0,
+            _fp('give the dispersion up after this long (wall), s', 1.0, 3600.0),
+        )
         gp = self.get_parameter
         self.elevation_deg = float(gp('elevation_deg').value)
         check_elevation(self.elevation_deg, name='parameter elevation_deg')
@@ -131,6 +159,12 @@ class FlightNode(GraphNode):
         self.timeout = float(gp('stream_timeout_s').value)
         self.max_gap = float(gp('max_gap_s').value)
         self.reference_source = str(gp('reference_thrust').value)
+        self.disp_n = int(gp('dispersion_samples').value)
+        self.disp_seed = int(gp('dispersion_seed').value)
+        self.disp_conf = float(gp('dispersion_confidence').value)
+        self.disp_timeout = float(gp('dispersion_timeout_s').value)
+        self._disp_pool: Any = None
+        self._disp_job: Any = None  # (future, summary message, wall start)
         self.reference: Summary | None = None
         if self.reference_source:
             with warnings.catch_warnings(record=True) as caught:
@@ -365,6 +399,7 @@ class FlightNode(GraphNode):
 
     def _on_timer(self) -> None:
         self._drain_thrust()
+        self._poll_dispersion()
         name = self._thrust_sub.topic_name
         if self._expected_thrust is not None and self.consumed.get(name, 0) >= self._expected_thrust:
             # the replay has finished and we have every sample it published
@@ -387,6 +422,7 @@ class FlightNode(GraphNode):
 
     def on_shutdown(self, executor: Any) -> None:
         """Stopped in flight: publish the shortened flight, marked INCOMPLETE."""
+        self._stop_dispersion('the graph stopped')
         self._drain_thrust()
         if self.mode == _FLYING:
             self._incomplete(f'the graph stopped {self._t_last():.3f} s after ignition, before burnout')
@@ -493,7 +529,8 @@ class FlightNode(GraphNode):
                 int(Phase.IMPACT),
             )
         )
-        self.pub_summary.publish(self._summary_msg(result))
+        summary_msg = self._summary_msg(result)
+        self.pub_summary.publish(summary_msg)
         s = result.summary
         text = (
             f'impact: range {s.range:.1f} m, apogee {s.apogee:.1f} m, burnout speed '
@@ -508,7 +545,87 @@ class FlightNode(GraphNode):
             self.get_logger().error(f'flight INCOMPLETE ({reason}): {text} is that of a shortened flight')
         else:
             self.get_logger().info(text)
+        if not self._start_dispersion(summary_msg):
+            self.mark_done()
+
+    # -- dispersion after burnout (issue 13) -----------------------------------------------------
+    def _start_dispersion(self, msg: FlightSummary) -> bool:
+        """Fly ``dispersion_samples`` perturbed copies in a worker process; False if none."""
+        if self.disp_n <= 0 or self.incomplete or self.table is None or not math.isfinite(msg.range):
+            return False
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        from srm_flight.dispersion import node_dispersion
+
+        T_meas = None
+        if self.firing is not None and math.isfinite(self.firing.grain_temperature):
+            T_meas = float(self.firing.grain_temperature)
+        tab = self.table
+        n_k = sum(1 for t in tab.t if t <= msg.burnout_time + 0.5)  # the burn and its tail
+        try:
+            if self._disp_pool is None:  # a fresh interpreter (no fork of the rclpy process)
+                ctx = multiprocessing.get_context('spawn')
+                self._disp_pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx)
+            fut = self._disp_pool.submit(
+                node_dispersion,
+                self.rocket_name,
+                list(tab.t[:n_k]),
+                list(tab.F[:n_k]),
+                burnout_time=msg.burnout_time,
+                elevation_deg=self.elevation_deg,
+                n=self.disp_n,
+                seed=self.disp_seed,
+                T_meas=T_meas,
+                confidence=self.disp_conf,
+            )
+        except (OSError, RuntimeError) as exc:
+            self.get_logger().warn(f'dispersion not started: {exc}')
+            return False
+        self._disp_job = (fut, msg, time.monotonic())
+        self.get_logger().info(f'dispersion: {self.disp_n} samples around the measured thrust, in a worker')
+        return True
+
+    def _poll_dispersion(self) -> None:
+        if self._disp_job is None:
+            return
+        fut, msg, start = self._disp_job
+        if not fut.done():
+            if time.monotonic() - start > self.disp_timeout:
+                self._stop_dispersion(f'no result within dispersion_timeout_s = {self.disp_timeout:g} s')
+            return
+        self._disp_job = None
+        try:
+            res = fut.result()
+        except Exception as exc:  # a worker error: say so, keep the deterministic summary
+            self.get_logger().error(f'dispersion failed: {str(exc).splitlines()[0] if str(exc) else exc!r}')
+            self.problems.append('dispersion failed')
+            self.mark_done()
+            return
+        msg.has_dispersion = True
+        for key, value in res.items():
+            if hasattr(msg, key):
+                setattr(msg, key, type(getattr(msg, key))(value))
+        self.pub_summary.publish(msg)
+        self.results['dispersion'] = {k: v for k, v in res.items() if isinstance(v, (int, float))}
+        self.get_logger().info(
+            f'dispersion ({res["dispersion_samples"]} samples, {res["elapsed_s"]:.1f} s): range '
+            f'{res["range_mean"]:.0f} +/- {res["range_sigma"]:.0f} m, {100 * self.disp_conf:.2f} % '
+            f'interval [{res["safety_range_low"]:.0f}, {res["safety_range_high"]:.0f}] m'
+        )
         self.mark_done()
+
+    def _stop_dispersion(self, why: str) -> None:
+        if self._disp_job is not None:
+            self.get_logger().warn(f'dispersion abandoned: {why}')
+            self._disp_job = None
+            self.mark_done()
+        if self._disp_pool is not None:
+            procs = list((getattr(self._disp_pool, '_processes', None) or {}).values())
+            self._disp_pool.shutdown(wait=False, cancel_futures=True)
+            for proc in procs:
+                proc.terminate()  # our own worker process
+            self._disp_pool = None
 
     def _summary_msg(self, result: FlightResult) -> FlightSummary:
         s = result.summary
@@ -532,6 +649,15 @@ class FlightNode(GraphNode):
         msg.has_reference = ref is not None
         for name in ('range', 'apogee', 'burnout_speed', 'max_alpha', 'flight_time', 'rail_exit_speed'):
             setattr(msg, f'd_{name}', getattr(s, name) - getattr(ref, name) if ref is not None else math.nan)
+        msg.critical_period, msg.pitch_period = s.critical_period, s.pitch_period
+        exceeds = s.contract()['burn_exceeds_critical_period']
+        msg.burn_exceeds_critical_period = bool(exceeds)
+        msg.misalignment_angle, msg.misalignment_offset = s.misalignment_angle, s.misalignment_offset
+        msg.has_dispersion = False
+        for name in ('dispersion_confidence', 'range_mean', 'range_sigma', 'safety_range_low',
+                     'safety_range_high', 'apogee_mean', 'apogee_sigma', 'max_alpha_q99865',
+                     'fraction_unstable', 'fraction_not_completed'):
+            setattr(msg, name, math.nan)
         return msg
 
 
