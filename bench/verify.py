@@ -93,14 +93,28 @@ def write_recording(path: Path, size_mb: float) -> tuple[int, float]:
     return n, k * 0.01
 
 
+CPU: dict[str, list[float]] = {}
+
+
 def _srm(*args: str) -> float:
+    """Wall time of one ``srm`` command; its CPU time (user + sys, all its processes) goes to CPU."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     res = subprocess.run([sys.executable, '-m', 'srm_stand.cli', *args], capture_output=True, text=True,
                          check=False)
     dt = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    key = ' '.join(a for a in args if not a.startswith('/'))
+    CPU.setdefault(key, []).append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
     if res.returncode not in (0, 1):
         raise SystemExit(f'srm {" ".join(args)} failed: {res.stderr.strip()}')
     return dt
+
+
+def _cpu(*args: str) -> float:
+    return statistics.median(CPU[' '.join(a for a in args if not a.startswith('/'))])
 
 
 def main() -> None:
@@ -152,14 +166,22 @@ def main() -> None:
         f'1 kHz decimated pressure), written by `BagRecorder` in {t_write:.1f} s; page cache warm. '
         f'Median of {args.repeat} runs of the command (process start-up {startup:.2f} s included).',
         '',
-        '| command | time, s | throughput, MB/s | target |',
-        '|---|---|---|---|',
-        f'| `srm verify BAG` (CRCs, records, CDR decode, SampleBlock invariants; both cores) | {full:.2f} | '
-        f'{mb / full:.0f} | >= 200 MB/s |',
-        f'| `srm verify -j 1 BAG` (the same in one process) | {single:.2f} | {mb / single:.0f} | |',
-        f'| `srm verify --no-decode BAG` (CRCs and records only) | {nodec:.2f} | {mb / nodec:.0f} | |',
-        f'| `srm verify -j 2 BAG BAG2` (two bags, both cores) | {both:.2f} | {2 * mb / both:.0f} | |',
-        f'| `srm record --recover --no-backup` (cut at 90 %) | {rec_t:.2f} | {0.9 * mb / rec_t:.0f} | |',
+        '| command | wall time, s | MB/s (wall) | CPU time, s | MB per CPU-second | target |',
+        '|---|---|---|---|---|---|',
+        f'| `srm verify BAG` (CRCs, records, CDR decode, SampleBlock invariants; idle cores) | {full:.2f} | '
+        f'{mb / full:.0f} | {_cpu("verify"):.2f} | {mb / _cpu("verify"):.0f} | >= 200 MB/s |',
+        f'| `srm verify -j 1 BAG` (the same in one process) | {single:.2f} | {mb / single:.0f} | '
+        f'{_cpu("verify", "-j", "1"):.2f} | {mb / _cpu("verify", "-j", "1"):.0f} | |',
+        f'| `srm verify --no-decode BAG` (CRCs and records only) | {nodec:.2f} | {mb / nodec:.0f} | '
+        f'{_cpu("verify", "--no-decode"):.2f} | {mb / _cpu("verify", "--no-decode"):.0f} | |',
+        f'| `srm verify -j 2 BAG BAG2` (two bags, both cores) | {both:.2f} | {2 * mb / both:.0f} | '
+        f'{_cpu("verify", "-j", "2"):.2f} | {2 * mb / _cpu("verify", "-j", "2"):.0f} | |',
+        f'| `srm record --recover --no-backup` (cut at 90 %) | {rec_t:.2f} | {0.9 * mb / rec_t:.0f} | '
+        f'{_cpu("record", "--recover", "--no-backup"):.2f} | '
+        f'{0.9 * mb / _cpu("record", "--recover", "--no-backup"):.0f} | |',
+        '',
+        'MB per CPU-second is what one core achieves when it is not shared: on this loaded machine the '
+        'wall-clock figures are lower bounds.',
         '',
         'Command: `source tools/env.sh && python bench/verify.py` (`--size-mb`, `--repeat`).',
     ]
