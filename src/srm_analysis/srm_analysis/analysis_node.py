@@ -218,7 +218,9 @@ class AnalysisNode(GraphNode):
         )
         for n in notes + notes2:
             self.get_logger().warning(n)
-        return Analyzer(self.config, reference=reference, modes=modes, keep_psd=self.publish_spectrum)
+        analyzer = Analyzer(self.config, reference=reference, modes=modes, keep_psd=self.publish_spectrum)
+        analyzer.defer_refinement = True  # statuses first; events refined after (refine_pending)
+        return analyzer
 
     # ----------------------------------------------------------------- callbacks
     def _on_firing(self, msg: FiringInfo) -> None:
@@ -311,6 +313,9 @@ class AnalysisNode(GraphNode):
         for st in result.statuses:
             self._publish_status(st)
         self._publish_events(result.events)
+        # the level was flagged with the statuses above; the events closed by this block are
+        # refined (edges, rates: srm_analysis.envelope) and published now
+        self._publish_events(self.analyzer.refine_pending())
         if self._expected_blocks is not None:
             self._check_finished()
 

@@ -35,6 +35,7 @@ half-bandwidth 0.6, under 1 ms at 260 Hz and ``alpha = 150 /s``, about 8 ms at 3
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -98,22 +99,66 @@ def threshold_crossings(
 
 
 def _fit_slope(t: np.ndarray, y: np.ndarray, w: np.ndarray | None = None) -> tuple[float, float]:
-    """Weighted least-squares slope of y(t) and the (weighted) residual RMS."""
+    """Weighted least-squares slope of y(t) and the (weighted) residual RMS (closed form)."""
     if t.size < 4:
         return math.nan, math.inf
     w = np.ones_like(t) if w is None else w
-    sw = np.sqrt(w)
-    a = np.vstack([t - t.mean(), np.ones_like(t)]).T
-    coef, *_ = np.linalg.lstsq(a * sw[:, None], y * sw, rcond=None)
-    res = (y - a @ coef) * sw
-    return float(coef[0]), float(np.sqrt(np.mean(res * res) / np.mean(w)))
+    sw = float(w.sum())
+    tm = float(w @ t) / sw
+    ym = float(w @ y) / sw
+    dt = t - tm
+    var = float(w @ (dt * dt))
+    if not var > 0:
+        return math.nan, math.inf
+    slope = float(w @ (dt * (y - ym))) / var
+    res = y - ym - slope * dt
+    return slope, math.sqrt(float(w @ (res * res)) / sw)
+
+
+@functools.lru_cache(maxsize=64)
+def _butter(order: int, lo: float, hi: float, fs: float) -> np.ndarray:
+    """Band-pass second-order sections (cached: the same bands recur event after event)."""
+    return scipy.signal.butter(order, [lo, hi], btype='bandpass', fs=fs, output='sos')
 
 
 def _boxcar(x: np.ndarray, n: int) -> np.ndarray:
+    """Centred moving average over ``n`` samples (edges padded with the edge values)."""
     if n <= 1:
         return x
-    k = np.ones(n) / n
-    return scipy.signal.oaconvolve(np.pad(x, (n // 2, n - 1 - n // 2), mode='edge'), k, mode='valid')
+    xp = np.pad(x, (n // 2, n - 1 - n // 2), mode='edge')
+    c = np.concatenate(([0.0], np.cumsum(xp)))
+    return (c[n:] - c[:-n]) / n
+
+
+def _filtfilt(sos: np.ndarray, zi: np.ndarray, x: np.ndarray, padlen: int) -> np.ndarray:
+    """``scipy.signal.sosfiltfilt(sos, x, padlen=padlen)`` with the steady-state ``zi`` given."""
+    padlen = min(padlen, x.size - 1)
+    ext = (
+        np.concatenate((2 * x[0] - x[padlen:0:-1], x, 2 * x[-1] - x[-2 : -padlen - 2 : -1]))
+        if padlen > 0
+        else x
+    )
+    y, _ = scipy.signal.sosfilt(sos, ext, zi=zi * ext[0])
+    y, _ = scipy.signal.sosfilt(sos, y[::-1], zi=zi * y[-1])
+    y = y[::-1]
+    return y[padlen : padlen + x.size] if padlen > 0 else y
+
+
+def _hilbert_abs_phase(y: np.ndarray) -> np.ndarray:
+    """Analytic signal of ``y`` (FFT at a fast length, as ``scipy.signal.hilbert``)."""
+    import scipy.fft
+
+    n = y.size
+    m = scipy.fft.next_fast_len(n)
+    spec = scipy.fft.fft(y, m)
+    h = np.zeros(m)
+    h[0] = 1.0
+    if m % 2 == 0:
+        h[m // 2] = 1.0
+        h[1 : m // 2] = 2.0
+    else:
+        h[1 : (m + 1) // 2] = 2.0
+    return scipy.fft.ifft(spec * h)[:n]
 
 
 def _decay_through_chain(
@@ -141,12 +186,13 @@ def _decay_through_chain(
     carrier = np.cos(2 * math.pi * f0 * tt)
     sel = fit - i0
     target = np.log(r[fit])
+    zi = scipy.signal.sosfilt_zi(sos)
 
     def model(params: np.ndarray) -> np.ndarray:
         dl, tk = params
         env = a_lim * np.exp(-max(dl, 1e-3) * np.maximum(tt - tk, 0.0))
-        y = scipy.signal.sosfiltfilt(sos, 0.5 * env * carrier, padlen=min(padlen, tt.size - 1))
-        a = _boxcar(np.abs(scipy.signal.hilbert(y)), smooth)
+        y = _filtfilt(sos, zi, 0.5 * env * carrier, padlen)
+        a = _boxcar(np.abs(_hilbert_abs_phase(y)), smooth)
         return 2.0 * a
 
     def cost(params: np.ndarray) -> float:
@@ -158,7 +204,7 @@ def _decay_through_chain(
             cost,
             np.array([delta, t_knee]),
             method='Nelder-Mead',
-            options={'xatol': 1e-4, 'fatol': 1e-9, 'maxiter': 200},
+            options={'xatol': 1e-3, 'fatol': 1e-7, 'maxiter': 80},
         )
     except (ValueError, FloatingPointError):
         return math.nan
@@ -210,14 +256,29 @@ def analyse_event(
     nyq = 0.5 * fs
     lo, hi = f0 * (1.0 - bandwidth), min(f0 * (1.0 + bandwidth), 0.9 * nyq)
     period = 1.0 / f0
-    padlen = min(n - 1, int(3 * fs / max(lo, 1.0)))
     if lo <= 0 or hi <= lo or n < 3 * round(fs * period):
         out.notes = (f'record too short or band {lo:.3g}-{hi:.3g} Hz impossible for the envelope',)
         return out
-    sos = scipy.signal.butter(3, [lo, hi], btype='bandpass', fs=fs, output='sos')
+    # The envelope is computed at a rate of at least 10 x the band's top (1 kHz minimum):
+    # means of q samples (their gain at f0 is divided out); the waveform factor at full rate.
+    x_full, mean_full, fs_full, t0_full = x, mean, fs, t0
+    q = max(1, int(fs // max(10.0 * hi, 1000.0)))
+    if q > 1:
+        m = n // q * q
+        x = x[:m].reshape(-1, q).mean(axis=1)
+        mean = mean[:m].reshape(-1, q).mean(axis=1)
+        fs = fs / q
+        t0 = t0 + (q - 1) / (2.0 * fs_full)
+        n = x.size
+        w = math.pi * f0 / fs_full
+        gain = abs(math.sin(q * w) / (q * math.sin(w)))
+    else:
+        gain = 1.0
+    padlen = min(n - 1, int(3 * fs / max(lo, 1.0)))
+    sos = _butter(3, lo, hi, fs)
     xc = x - mean
-    y = scipy.signal.sosfiltfilt(sos, xc, padlen=padlen)
-    analytic = scipy.signal.hilbert(y)
+    y = _filtfilt(sos, scipy.signal.sosfilt_zi(sos), xc, padlen)
+    analytic = _hilbert_abs_phase(y) / gain
     amp = np.abs(analytic)
     half_period = max(1, round(0.5 * fs * period))
     amp = _boxcar(amp, half_period)
@@ -231,20 +292,31 @@ def analyse_event(
     i_peak = int(np.flatnonzero(sel)[np.argmax(ratio_f[sel])])
     peak_f = float(ratio_f[i_peak])
     # waveform factor: peak-to-peak of the broadband (detector band) signal folded on the
-    # fundamental's phase and averaged over the developed part, / 2 (the fundamental's own
-    # p2p / 2A is 1): noise and tones not locked to f0 average out
-    bb_hi = min(broadband[1], 0.45 * fs)
+    # fundamental's phase and averaged over the developed part near the peak (at most
+    # +-0.15 s, full rate), / 2 (the fundamental's own p2p / 2A is 1): noise and tones not
+    # locked to f0 average out
+    bb_hi = min(broadband[1], 0.45 * fs_full)
     factor = 1.0
     dev = np.flatnonzero(ratio_f >= 0.8 * peak_f)
+    dev = dev[np.abs(t[dev] - t[i_peak]) <= max(0.15, 5 * period)]
     if broadband[0] < bb_hi and dev.size >= 4 * round(fs * period):
-        sos_b = scipy.signal.butter(4, [broadband[0], bb_hi], btype='bandpass', fs=fs, output='sos')
-        yb = scipy.signal.sosfiltfilt(sos_b, xc, padlen=min(n - 1, int(3 * fs / broadband[0])))
+        pad = 3.0 / broadband[0]
+        ja = max(0, int((t[dev[0]] - pad - t0_full) * fs_full))
+        jb = min(x_full.size, int((t[dev[-1]] + pad - t0_full) * fs_full) + 1)
+        sos_b = _butter(4, float(broadband[0]), float(bb_hi), float(fs_full))
+        seg = x_full[ja:jb] - mean_full[ja:jb]
+        yb = scipy.signal.sosfiltfilt(sos_b, seg, padlen=min(seg.size - 1, int(3 * fs_full / broadband[0])))
+        tf = t0_full + np.arange(ja, jb) / fs_full
+        keep = (tf >= t[dev[0]]) & (tf <= t[dev[-1]])
+        span = slice(max(0, int(dev[0]) - 2), int(dev[-1]) + 3)
+        phase = np.interp(tf[keep], t[span], np.unwrap(np.angle(analytic[span])))
+        a_f = np.interp(tf[keep], t[span], amp[span])
         nb = 32
-        ph = np.mod(np.angle(analytic[dev]), 2 * math.pi)
+        ph = np.mod(phase, 2 * math.pi)
         k = np.minimum((ph / (2 * math.pi) * nb).astype(np.int64), nb - 1)
         cnt = np.bincount(k, minlength=nb)
         if cnt.min() > 0:
-            folded = np.bincount(k, weights=yb[dev] / amp[dev], minlength=nb) / cnt
+            folded = np.bincount(k, weights=yb[keep] / a_f, minlength=nb) / cnt
             f = 0.5 * float(folded.max() - folded.min())
             if math.isfinite(f):
                 factor = float(np.clip(f, 1.0, 2.0))
@@ -331,7 +403,12 @@ def analyse_event(
         out.decay_rate = -s_dec
         # the band-pass smears the knee (hold -> decay) over about 1 / (bandwidth f0): at low
         # frequencies, fit the hold-then-exponential model seen through the same chain
-        if bandwidth * f0 < 1.5 * out.decay_rate and math.isfinite(out.decay_rate) and out.decay_rate > 0:
+        resolvable = math.pi * bandwidth * f0  # 1/s: faster decays are the band-pass response
+        if out.decay_rate > resolvable:
+            notes.append(
+                f'decay faster than the band resolves ({resolvable:.0f} /s): decay rate is a lower bound'
+            )
+        elif bandwidth * f0 < 1.5 * out.decay_rate and math.isfinite(out.decay_rate):
             refined = _decay_through_chain(
                 t,
                 r,

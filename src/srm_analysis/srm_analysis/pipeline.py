@@ -372,6 +372,9 @@ class FeedResult:
 
 
 _NAN = float('nan')
+#: contiguous samples are analysed in pieces of this many hops (the history never runs ahead
+#: of the frames by more, so an event is refined from what the live node holds at its close)
+PIECE_HOPS = 64
 
 
 class _Sensor:
@@ -385,6 +388,8 @@ class _Sensor:
         self.tracker = ModeTracker(tolerance=self.cfg.mode_tolerance)
         self.fs: float | None = None
         self.fallbacks: list[str] = []
+        self.to_refine: list[Event] = []  # closed, not refined yet
+        self.refined: list[Event] = []  # refined, not returned yet
         self.notes: list[str] = []  # notices that change results (fallbacks), kept for the summary
         self.unanalysable = ''
         self.expected: int | None = None  # next record index expected
@@ -469,6 +474,7 @@ class _Sensor:
 
     def _restart(self, index: int) -> None:
         """Start a new contiguous stream at record ``index`` (filters and frames reset)."""
+        self.refine_now()  # before the history forgets their samples
         self.seg_start = index
         self.expected = index
         if self.fs is not None:
@@ -533,6 +539,19 @@ class _Sensor:
             self.refine(ev)
         return ev
 
+    def refine_now(self) -> None:
+        """Refine the events closed since the last call (kept for :meth:`take_refined`)."""
+        while self.to_refine:
+            ev = self.to_refine.pop(0)
+            self.refine(ev)
+            self.refined.append(ev)
+
+    def take_refined(self) -> list[Event]:
+        """The closed events, refined, in closing order (and forget them)."""
+        self.refine_now()
+        out, self.refined = self.refined, []
+        return out
+
     def refine(self, ev: Event) -> None:
         """Edges, rates and mode kind of a closed event from its oscillation's envelope."""
         cfg = self.cfg
@@ -557,7 +576,18 @@ class _Sensor:
         thr = cfg.unstable_threshold if ev.level >= 2 else cfg.perturbed_threshold
         # the envelope maximum lies within the amplitude window of the frame of peak ratio
         search = (ev.peak_time - cfg.amplitude_window, ev.peak_time + cfg.amplitude_window)
-        mean = smooth_series(x, sigma=cfg.smoothing_sigma, fs=hist.fs)
+        # kernel-smoothed mean at about 2 kHz (the kernel passes nothing above 30 Hz), back to
+        # the history rate by linear interpolation
+        qm = max(1, int(hist.fs // 2000))
+        m = x.size // qm * qm
+        if m >= 2 * qm:
+            xm = x[:m].reshape(-1, qm).mean(axis=1)
+            tm = (np.arange(xm.size) * qm + (qm - 1) / 2.0) / hist.fs
+            mean = np.interp(
+                np.arange(x.size) / hist.fs, tm, smooth_series(xm, sigma=cfg.smoothing_sigma, fs=hist.fs / qm)
+            )
+        else:
+            mean = smooth_series(x, sigma=cfg.smoothing_sigma, fs=hist.fs)
         res = analyse_event(
             x,
             fs=hist.fs,
@@ -730,7 +760,7 @@ class _Sensor:
             return
         # pieces of at most 16 hops: the history never runs far ahead of the frames (an event
         # is refined from what the live node would hold when it closes)
-        step = 16 * self.cfg.hop
+        step = PIECE_HOPS * self.cfg.hop
         for a in range(0, x.size, step):
             piece = x[a : a + step]
             bp = self.bandpass(piece)
@@ -830,9 +860,7 @@ class _Sensor:
             mode_number=mode_k,
             mode_frequency=mode_f,
         )
-        for ev in closed:
-            self.refine(ev)
-        result.events += closed
+        self.to_refine += closed  # refined after the block (statuses first: Analyzer.feed)
         flags = np.where(armed_a, base_flags, (base_flags & ~FLAG_DC_SHIFT) | FLAG_TRANSIENT)
         if armed_a.any():
             ra = np.where(armed_a, ratio, -np.inf)
@@ -983,6 +1011,8 @@ class Analyzer:
         self.modes = np.asarray(list(modes) if modes is not None else [], dtype=np.float64)
         self.keep_psd = keep_psd
         self.keep_statuses = keep_statuses
+        #: closed events wait for :meth:`refine_pending` instead of coming back from :meth:`feed`
+        self.defer_refinement = False
         self._sensors: dict[str, _Sensor] = {}
 
     @property
@@ -1006,7 +1036,17 @@ class Analyzer:
                 f'({type(exc).__name__}: {exc})'
             )
             sensor.fs = None  # reconfigure and restart on the next block
+        if not self.defer_refinement and (sensor.to_refine or sensor.refined):
+            result.events += sensor.take_refined()
         return result
+
+    def refine_pending(self) -> list[Event]:
+        """Events closed by earlier blocks, refined now (with ``defer_refinement``: the live
+        node publishes a block's statuses first, then calls this)."""
+        out: list[Event] = []
+        for s in self._sensors.values():
+            out += s.take_refined()
+        return out
 
     def feed_many(self, blocks: Iterable[Any]) -> FeedResult:
         """Feed blocks in order; the concatenated results."""
@@ -1017,7 +1057,7 @@ class Analyzer:
 
     def finish(self, reason: str = 'end_of_data') -> list[Event]:
         """Close open events (end of data, shutdown); returns them."""
-        closed = []
+        closed = self.refine_pending()
         for s in self._sensors.values():
             ev = s.finish(reason)
             if ev is not None:
