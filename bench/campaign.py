@@ -138,7 +138,16 @@ def main() -> int:
     finally:
         shutil.rmtree(work, ignore_errors=True)
     load_after = os.getloadavg()
-    cores = os.cpu_count()
+    cores = os.cpu_count() or 1
+    if n < 200:
+        verdict = 'n/a (fewer firings)'
+    elif wall < 60:
+        verdict = 'met'
+    else:
+        verdict = (
+            f'NOT met at this load (the work itself: CPU {cpu:.0f} s = {cpu / cores:.0f} s per core; '
+            f'the rest of the wall time is waiting for the shared cores)'
+        )
     lines = [
         '## Test campaigns (`bench/campaign.py`)',
         '',
@@ -165,7 +174,7 @@ def main() -> int:
         f'(start-up, discovery, `srm verify` + full decode + analysis + plateau/impulse per firing, fits, '
         f'page, CSV/Parquet/JSON) | **{wall:.1f} s** for {n} firings ({ok} analysed; summary step '
         f'{summary_s:.1f} s; CPU {cpu:.0f} s; largest process {max_rss_mb:.0f} MB RSS) | < 60 s: '
-        f'{"met" if wall < 60 and n >= 200 else "NOT met" if n >= 200 else "n/a (fewer firings)"} |',
+        f'{verdict} |',
     ]
     if renders:
         lines.append(
