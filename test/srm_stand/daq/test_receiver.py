@@ -130,7 +130,9 @@ def test_absurd_counts_inside_a_session_keep_what_was_received() -> None:
         )
     finally:
         acq.stop()
-    assert next(t for t in sink.texts('error') if 'absurd section count 0' in t).startswith('tcp://127.0.0.1:')
+    assert next(t for t in sink.texts('error') if 'absurd section count 0' in t).startswith(
+        'tcp://127.0.0.1:'
+    )
     assert len(sink.samples('p_head')) == 3 * 200 + 200
 
 
@@ -302,8 +304,8 @@ def test_bad_source_urls() -> None:
     lst = socket.socket()
     lst.bind(('127.0.0.1', 0))
     lst.listen()
-    tx = DaqSender(f'tcp://127.0.0.1:{lst.getsockname()[1]}', CH)   # connected from the backlog
-    conn, _ = lst.accept()           # a quiet receiver: the connection stays open
+    tx = DaqSender(f'tcp://127.0.0.1:{lst.getsockname()[1]}', CH)  # connected from the backlog
+    conn, _ = lst.accept()  # a quiet receiver: the connection stays open
     with pytest.raises(DaqError, match=r'samples of shape \(10,\), expected \(n, 2\)'):
         tx.send(np.ones(10))
     with pytest.raises(DaqError, match=r"no channel 'p_x' in this stream \(p_head, thrust\)"):
@@ -311,3 +313,36 @@ def test_bad_source_urls() -> None:
     tx.drop_connection()
     conn.close()
     lst.close()
+
+
+def test_daq_restart_is_an_estimated_gap_and_a_new_channel_set_a_new_record() -> None:
+    acq, sink = _acq()
+    try:
+        with DaqSender(acq.url, CH, scenario='T1') as tx:
+            for k in range(5):
+                tx.send(_signal(k))
+        wait_for(lambda: acq.assembler.session_id is None and acq.wait_idle(0.1), what='first BYE')
+        time.sleep(0.5)  # the DAQ is off for a while
+        with DaqSender(acq.url, CH, scenario='T1') as tx:  # restarted: a new session id
+            tx.send(_signal(0))
+        wait_for(
+            lambda: acq.stats()['sessions'] == 2 and acq.assembler.session_id is None and acq.wait_idle(0.1),
+            what='second BYE',
+        )
+        other = [ChannelSpec('p_head', 'pressure', 'Pa', 2 * FS)]
+        with DaqSender(acq.url, other, scenario='T1') as tx:
+            tx.send(np.ones(100))
+        wait_for(
+            lambda: acq.stats()['sessions'] == 3 and acq.assembler.session_id is None and acq.wait_idle(0.1),
+            what='third BYE',
+        )
+    finally:
+        acq.stop()
+    g = next(g for g in sink.gaps if g.sensor_id == 'p_head')
+    assert g.reason == 'daq restart' and g.estimated and g.index == 1000
+    assert 0.4 * FS < g.missing < 5.0 * FS  # about the time the DAQ was off
+    restarted = next(b for b in sink.blocks if b.sensor_id == 'p_head' and b.first_index > 1000)
+    assert restarted.first_index == 1000 + g.missing  # never bridged
+    assert [r.record for r in sink.records] == [0, 1]
+    assert any('record 0 ends, record 1 starts' in t for t in sink.texts('warn'))
+    assert sink.blocks[-1].first_index == 0 and sink.blocks[-1].sample_rate == 2 * FS
