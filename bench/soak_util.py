@@ -53,7 +53,8 @@ class GraphRun:
 def domain_env() -> dict[str, str]:
     """The environment with a ROS domain of our own (other graphs on the machine stay out)."""
     env = dict(os.environ)
-    env.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(120, 200)))
+    # 120..200: outside the 1..100 the test runs reserve (test/conftest.py), so no other graph hears us
+    env['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(120, 200))
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     return env
 

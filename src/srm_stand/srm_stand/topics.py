@@ -76,8 +76,10 @@ STAND_THRUST = Topic('/stand/thrust', 'geometry_msgs/msg/WrenchStamped', depth=1
 STAND_FIRING = Topic('/stand/firing', 'srm_interfaces/msg/FiringInfo', transient_local=True, depth=1,
                      publisher='replay')
 CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', depth=100, publisher='replay')
+# depth 10: two statuses published within one acknowledgement round trip (a state change and the
+# periodic one) must both reach the recorder; a late subscriber gets the last 10 (the newest last)
 REPLAY_STATUS = Topic('/stand/replay/status', 'srm_interfaces/msg/ReplayStatus', transient_local=True,
-                      depth=1, publisher='replay')
+                      depth=10, publisher='replay')
 
 # -- analysis node ------------------------------------------------------------------------------
 ANALYSIS_SPECTRUM = Topic('/analysis/spectrum', 'srm_interfaces/msg/Spectrum', publisher='analysis')
