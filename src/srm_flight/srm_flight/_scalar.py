@@ -321,6 +321,7 @@ def advance_scalar(b: BatchFlight, t_end_a: np.ndarray, t_max: float) -> None:
         if b.status[i] != core.RUNNING or not (b.t[i] < t_end_a[i]):
             continue
         rhs, step_interval, next_knot, knots = _sample_rhs(b, i)
+        knots = knots and bool(b.knot_steps[i])
         ci = np.array([i])
         t = float(b.t[i])
         Y = b.Y[:, i].tolist()

@@ -407,6 +407,10 @@ class BatchFlight:
     ) -> None:
         self.rocket = rocket
         self.scalar = bool(scalar)
+        #: Samples whose steps end on the thrust knots (the float loop may skip it for a
+        #: probe, whose difference to its flight needs no such smoothness; the array loop
+        #: always does it).
+        self.knot_steps = np.ones(inputs.n, dtype=bool)
         self.thrust = thrust
         self.inp = inputs
         self.options = o = options or ModelOptions()

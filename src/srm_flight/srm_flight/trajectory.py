@@ -307,6 +307,8 @@ class Flight:
             record_events=True,
             t_stop=t_stop,
         )
+        if self.probe:
+            self.batch.knot_steps[1] = False  # the probe: error-controlled steps only (cheaper)
         if math.isfinite(thrust.cutoff):
             self.batch.declare_burnout(thrust.cutoff)
         self.burned_out = False
