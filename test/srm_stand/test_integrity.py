@@ -524,3 +524,12 @@ def test_verify_several_bags_progress_bar_on_a_terminal_only(bags: dict[str, Pat
     assert 'verify:' in out and '/3 [' in out and out.count(': OK') == 3   # the tqdm bar over bags
     piped = _srm('verify', *names)
     assert piped.returncode == 0 and piped.stderr == '' and piped.stdout.count(': OK') == 3
+
+
+def test_every_shipped_bag_verifies_with_crcs(capsys: pytest.CaptureFixture[str]) -> None:
+    from srm_stand.integrity import verify_main
+
+    assert verify_main([str(REPO / 'bags'), '-j', '1']) == 0    # a directory stands for the bags in it
+    out = capsys.readouterr().out
+    assert out.count(': OK') == len([d for d in (REPO / 'bags').iterdir() if d.is_dir()]) >= 4
+    assert 'without CRC' not in out

@@ -1433,6 +1433,23 @@ def _verify_one(bag: str, decode: bool, jobs: int = 1) -> BagVerification | str:
         return f'{bag}: cannot verify ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ""})'
 
 
+def _is_bag(path: Path) -> bool:
+    return path.is_file() or (path / 'metadata.yaml').is_file() or \
+        any(path.glob('*.mcap')) or any(path.glob('*.db3'))
+
+
+def _expand(paths: Sequence[Path]) -> list[Path]:
+    """A bag is itself; a directory that is not a bag stands for the bags in it (``srm verify bags/``)."""
+    out: list[Path] = []
+    for p in paths:
+        if p.is_dir() and not _is_bag(p):
+            inner = sorted(d for d in p.iterdir() if d.is_dir() and _is_bag(d))
+            out += inner or [p]
+        else:
+            out.append(p)
+    return out
+
+
 def _idle_cores() -> int:
     """Cores not busy right now (1-minute load average): parts of one big file run on those."""
     cores = os.cpu_count() or 1
@@ -1461,7 +1478,7 @@ def verify_main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     if args.jobs < 0:
         parser.exit(2, f'srm verify: --jobs must be >= 0, got {args.jobs}\n')
-    names = [str(b) for b in args.bags]
+    names = [str(b) for b in _expand(args.bags)]
     jobs = max(1, min(args.jobs or os.cpu_count() or 1, len(names)))
     bar = None
     if not args.quiet and sys.stderr.isatty() and len(names) > 1:
