@@ -45,7 +45,7 @@ from srm_stand import topics
 from srm_stand.bag_io import message_class
 from srm_stand.base_node import GraphNode, run_node
 from srm_stand.errors import RecorderError
-from srm_stand.recorder import DEFAULT_CHUNK_SIZE, BagRecorder, message_definition, qos_profile, recover_bag
+from srm_stand.recorder import DEFAULT_CHUNK_SIZE, BagRecorder, message_definition, qos_profile
 
 __all__ = ['RecorderNode', 'main']
 
@@ -330,7 +330,8 @@ def _cli_overrides(argv: Sequence[str]) -> tuple[list[str], list[str] | None]:
     parser.add_argument('--split-duration', type=float, help='split after this many seconds')
     parser.add_argument('--flush-interval', type=float, help='max age of a pending chunk, s')
     parser.add_argument('--recover', nargs='+', metavar='DIR',
-                        help='repair killed recordings (no ROS needed) and exit')
+                        help='repair killed or damaged recordings (no ROS needed; keeps NAME.mcap.orig, '
+                        'srm record --recover DIR --no-backup does not) and exit')
     args = parser.parse_args(list(argv))
     if args.recover:
         return [], args.recover
@@ -352,17 +353,10 @@ def _cli_overrides(argv: Sequence[str]) -> tuple[list[str], list[str] | None]:
 
 
 def _recover(dirs: Sequence[str]) -> int:
-    status = 0
-    for d in dirs:
-        try:
-            r = recover_bag(d)
-        except RecorderError as exc:
-            print(f'srm record --recover: {exc}', file=sys.stderr)
-            status = 1
-            continue
-        print(f'{r.path}: {r.message_count} messages; repaired {r.repaired or "none"}, '
-              f'intact {r.intact or "none"}, dropped {r.dropped_bytes} bytes of incomplete tail')
-    return status
+    """``--recover``: srm_stand.integrity's safe recovery (original kept as NAME.mcap.orig)."""
+    from srm_stand.integrity import recover_main
+
+    return recover_main(dirs)
 
 
 def main(args: Sequence[str] | None = None) -> int:
