@@ -455,6 +455,8 @@ class BatchFlight:
         self._setup_tables(o, wind_profile)
         self.record: _Record | None = None
         self.n_rec = 0
+        self._pc_key: Any = None
+        self._pc: dict[str, np.ndarray] = {}
         if record_grid is not None or record_events:
             grid = np.asarray(record_grid if record_grid is not None else [], float)
             n_rec = n if record_samples is None else max(0, min(int(record_samples), n))
@@ -496,14 +498,35 @@ class BatchFlight:
         self._gust_on = bool(np.any(inp.gust_amp != 0.0))
 
     # -- model -------------------------------------------------------------------------
-    def wind(self, y: np.ndarray, c: np.ndarray | slice) -> np.ndarray:
+    def wind(
+        self, y: np.ndarray, c: np.ndarray | slice, P: dict[str, np.ndarray] | None = None
+    ) -> np.ndarray:
         """Horizontal wind, m/s along +x, at height ``y`` m for samples ``c``."""
-        inp = self.inp
-        w = inp.wind[c] * np.interp(y, self._wh, self._wf)
+        P = P if P is not None else self._params(c)
+        w = P['w'] * np.interp(y, self._wh, self._wf)
         if self._gust_on:
-            ph = self._kappa[None, :] * y[:, None] + inp.gust_phase[c]
-            w = w + np.sum(inp.gust_amp[c] * np.cos(ph), axis=1)
+            ph = self._kappa[None, :] * y[:, None] + P['gp']
+            w = w + np.sum(P['ga'] * np.cos(ph), axis=1)
         return w
+
+    def _params(self, c: np.ndarray) -> dict[str, np.ndarray]:
+        """Per-sample inputs of samples ``c``, gathered once per step (cached on ``c``)."""
+        if c is self._pc_key:
+            return self._pc
+        inp = self.inp
+        P = {
+            'm_s': inp.m_s[c],
+            'I_s': inp.I_s[c],
+            'kd': inp.drag_factor[c],
+            'cd': self._cd[c],
+            'sd': self._sd[c],
+            'e': inp.e[c],
+            'w': inp.wind[c],
+            'ga': inp.gust_amp[c],
+            'gp': inp.gust_phase[c],
+        }
+        self._pc_key, self._pc = c, P
+        return P
 
     def _air(self, alt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         f = (np.minimum(np.maximum(alt, _Z0), 86000.0) - _Z0) * (1.0 / _DZ)
@@ -535,7 +558,12 @@ class BatchFlight:
         return cx, cz * sign, cm * sign, cmq
 
     def propulsion(
-        self, t: np.ndarray, m: np.ndarray, c: np.ndarray, step: _StepThrust | None = None
+        self,
+        t: np.ndarray,
+        m: np.ndarray,
+        c: np.ndarray,
+        step: _StepThrust | None = None,
+        m_s: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Thrust N and mass flow kg/s at times ``t`` for samples ``c`` with masses ``m``.
 
@@ -557,7 +585,7 @@ class BatchFlight:
         F = np.where(off, 0.0, F)
         use_src = self._use_cstar and mdot_src is not None
         mdot = np.where(off, 0.0, mdot_src) if use_src else F * self._k_isp
-        mdot = np.where(m <= inp.m_s[c], 0.0, mdot)
+        mdot = np.where(m <= (inp.m_s[c] if m_s is None else m_s), 0.0, mdot)
         return F, mdot
 
     def _step_thrust(self, t: np.ndarray, h: np.ndarray, c: np.ndarray) -> _StepThrust | None:
@@ -597,9 +625,9 @@ class BatchFlight:
         ``(alpha_a rad, Mach)`` as by-products; ``rail`` marks samples on the launch rail."""
         r = self.rocket
         o = self.options
-        inp = self.inp
+        P = self._params(c)
         v, th, ph, om, _x, y, m = Y
-        F, mdot = self.propulsion(t, m, c, step)
+        F, mdot = self.propulsion(t, m, c, step, P['m_s'])
         vv = np.maximum(v, 1e-9)
         cth, sth = np.cos(th), np.sin(th)
         alt = y + o.launch_altitude
@@ -608,16 +636,16 @@ class BatchFlight:
             g = G0 * k * k
         else:
             g = G0
-        m_s = inp.m_s[c]
+        m_s = P['m_s']
         m_r = np.maximum(m - m_s, 0.0)
         mt = m_s + m_r
         x_cg = (m_s * r.x_s + m_r * r.x_p) / mt
         ds = r.x_s - x_cg
         dp = r.x_p - x_cg
-        inertia = inp.I_s[c] + m_s * ds * ds + m_r * (r.k2_p + dp * dp)
+        inertia = P['I_s'] + m_s * ds * ds + m_r * (r.k2_p + dp * dp)
         alpha = ph - th
         if self._wind_on:
-            w = self.wind(np.maximum(y, 0.0), c)
+            w = self.wind(np.maximum(y, 0.0), c, P)
             vax = vv * cth - w
             vay = vv * sth
             calm = w == 0.0  # exactly the windless expressions there (samples independent)
@@ -631,7 +659,7 @@ class BatchFlight:
             rho, a = self._air(alt)
             mach = va / a
             cx, cz, cm, cmq = self._aero(mach, alpha_a)
-            cx = cx * inp.drag_factor[c]
+            cx = cx * P['kd']
             qS = 0.5 * rho * va * va * r.S
             drag = qS * cx if o.drag else 0.0
             lift = qS * cz if o.lift else 0.0
@@ -639,7 +667,7 @@ class BatchFlight:
             _, a = self._air(alt)
             mach = va / a
             qS = drag = lift = cx = cz = cm = cmq = 0.0
-        cd, sd = self._cd[c], self._sd[c]
+        cd, sd = P['cd'], P['sd']
         if o.moments:
             D = r.D
             arm = r.x_nozzle - x_cg
@@ -647,7 +675,7 @@ class BatchFlight:
                 qS * D * (cm + (cz * np.cos(alpha_a) + cx * np.sin(alpha_a)) * (x_cg - r.aero.x_ref) / D)
                 + qS * D * cmq * om * D / (2.0 * va)
                 - mdot * arm * arm * om
-                - F * (arm * sd + inp.e[c] * cd)
+                - F * (arm * sd + P['e'] * cd)
             )
         else:
             moment = 0.0
