@@ -66,19 +66,25 @@ def test_row_of_a_violent_firing(firings: dict[str, Path]):
     assert row['range_45deg'] > row['range_20deg'] > 1000.0
 
 
-def test_plateau_leaves_out_the_events():
-    t = np.arange(0.025, 2.0, 0.05)  # frame times off the guard edges
-    mean = np.full_like(t, 1e7)
-    mean[(t >= 0.8) & (t <= 1.2)] = 1.3e7  # a shifted zone
-    armed = (t > 0.2) & (t < 1.8)
-    events = [{'start': 0.85, 'end': 1.1, 'detect_start': 0.8, 'detect_end': 1.2}]
-    p, std, n = plateau_pressure(t, mean, armed, events, guard=0.15)
-    assert p == 1e7 and std == 0.0
-    assert n == int(np.sum(armed & ((t < 0.65) | (t > 1.35))))
+def test_plateau_leaves_out_the_events_and_their_shift():
+    t = np.arange(0.0256, 2.0, 0.0512)  # frame times (hop 1024 at 20 kHz)
+    base = 1e7 * np.clip(np.minimum(t / 0.15, (2.0 - t) / 0.15), 0.0, 1.0)  # ignition, plateau, tail-off
+    shift = np.where(t < 0.8, 0.0, 0.3 * np.exp(-np.maximum(t - 1.1, 0.0) / 0.08))  # +30 %, slow decay
+    mean = base * (1.0 + shift)
+    armed = (t > 0.3) & (t < 1.8)
+    events = [{'start': 0.85, 'end': 1.1, 'detect_start': 0.8, 'detect_end': 1.15}]
+    p, _, n = plateau_pressure(t, mean, armed, events, guard=0.15)
+    assert abs(p / 1e7 - 1.0) < 5e-4 and n >= 5
+    # a fixed guard alone would average part of the decaying shift in
+    fixed = armed & ((t < 0.8 - 0.15) | (t > 1.15 + 0.15))
+    assert mean[fixed].mean() / 1e7 - 1.0 > 2e-3 and fixed.sum() > n
+    # the settled plateau before the detection arms (t <= 0.3) counts; the ramps do not
+    p_early, _, n_early = plateau_pressure(t, mean, np.zeros_like(armed), events, guard=0.15)
+    assert abs(p_early / 1e7 - 1.0) < 1e-3 and n_early > 0
     open_event = [{'start': 0.85, 'end': float('nan')}]  # still open at the end of data
     p2, _, n2 = plateau_pressure(t, mean, armed, open_event, guard=0.15)
-    assert p2 == 1e7 and n2 == int(np.sum(armed & (t < 0.7)))
-    p3, std3, n3 = plateau_pressure(t, mean, np.zeros_like(armed), [])
+    assert abs(p2 / 1e7 - 1.0) < 1e-9 and np.all(t[: n2 + 3] < 0.85)
+    p3, std3, n3 = plateau_pressure(t, np.full_like(t, np.nan), armed, [])
     assert math.isnan(p3) and math.isnan(std3) and n3 == 0
 
 

@@ -13,9 +13,11 @@ Quantities (t = 0 at the first pressure sample):
   kernel-smoothed mean pressure of the analysis frames (the live analysis' Gaussian kernel,
   ``smoothing_sigma``). Steady part: the frames where the detection is armed (quasi-steady:
   after ignition and ``settle_time``, no short average below ``(1 - max_drop)`` x mean, which
-  also leaves out the tail-off) and that lie at least ``guard`` (0.15 s) away from every
-  instability event (whose mean-pressure shift would bias it). For the synthetic firings this
-  is the equilibrium pressure **with** the gas-density term,
+  also leaves out the tail-off) or where the mean has settled (below ``SETTLE_SLOPE``, 2 %/s,
+  towards both neighbours, above ``min_mean_pressure`` and half the peak), at least
+  ``guard`` (0.15 s) away from every instability event (whose mean-pressure shift would bias
+  it), and beyond while the mean is still settling after (or rising before) the event.
+  For the synthetic firings this is the equilibrium pressure **with** the gas-density term,
   ``p^(1-n) = Kn a(T_i) c* (rho_p - p / (R T)_eff)`` (:func:`srm_stand.ballistics.equilibrium_pressure`);
 * **action time** ``action_time`` (s): from the first rise above to the last fall below 10 %
   of the peak of the pressure smoothed with a narrower Gaussian (``ACTION_SIGMA``, 5 ms: the
@@ -54,6 +56,7 @@ from srm_analysis.pipeline import AnalysisConfig, Analyzer, build_modes, build_r
 
 __all__ = [
     'ACTION_SIGMA',
+    'SETTLE_SLOPE',
     'STANDARD_ELEVATIONS',
     'STATUS_OK',
     'action_time',
@@ -66,6 +69,8 @@ __all__ = [
 
 #: Launch elevations of the flight ranges, deg (the paper's Figs. 25-26: 45 and 20 deg).
 STANDARD_ELEVATIONS = (45.0, 20.0)
+#: Relative rate (1/s) of the smoothed mean below which it counts as settled after an event.
+SETTLE_SLOPE = 0.02
 #: Gaussian kernel (s) of the pressure whose 10 % crossings bound the action time.
 ACTION_SIGMA = 0.005
 #: ``status`` of a usable firing; the others: 'damaged', 'empty', 'not_a_firing', 'error'.
@@ -255,22 +260,53 @@ def plateau_pressure(
     events: Sequence[dict[str, Any]],
     *,
     guard: float = 0.15,
+    settle_slope: float = SETTLE_SLOPE,
+    floor: float = 0.0,
 ) -> tuple[float, float, int]:
     """Plateau pressure (Pa), its frame-to-frame standard deviation (Pa) and frame count.
 
-    Mean of the kernel-smoothed mean ``mean`` over the frames that are ``armed`` and at least
-    ``guard`` s away from every event's [start, end] (an open event: to the end; the widest of
-    the refined ``start``/``end`` and the detection's ``detect_start``/``detect_end`` edges).
+    Mean of the kernel-smoothed mean ``mean`` over the steady frames: ``armed`` (the
+    detection's quasi-steady test), or *settled* (the mean moves slower than ``settle_slope``,
+    relative, 1/s, towards both neighbouring frames: e.g. the plateau before the detection's
+    ``settle_time`` has passed), at or above ``floor`` (Pa) and half the peak mean; and at
+    least ``guard`` s away from every event's [start, end] (an open event: to the end; the
+    widest of the refined ``start``/``end`` and the detection's ``detect_start``/``detect_end``
+    edges). The excluded span then grows, frame by frame on both sides, while the mean still
+    moves faster than ``settle_slope``: the tail of a zone's mean-pressure shift, which decays
+    over tens of ms after the oscillation stops (a firing whose shift never settles before
+    tail-off has no steady part after the event).
     """
-    keep = np.asarray(armed, dtype=bool) & np.isfinite(mean)
+    time = np.asarray(time, dtype=float)
+    mean = np.asarray(mean, dtype=float)
+    n_all = len(time)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        slope = np.abs(np.diff(mean)) / (np.diff(time) * 0.5 * np.abs(mean[1:] + mean[:-1]))
+    moving = ~(slope <= settle_slope)  # slope[i]: between frames i and i + 1 (NaN: moving)
+    still = ~np.concatenate(([False], moving)) & ~np.concatenate((moving, [False]))
+    finite = np.isfinite(mean)
+    peak = float(np.max(mean[finite])) if finite.any() else math.nan
+    with np.errstate(invalid='ignore'):
+        high = finite & (mean >= floor) & (mean >= 0.5 * peak)
+    keep = (np.asarray(armed, dtype=bool) | still) & high
     for e in events:
         # the widest span the analysis gives: refined edges (start/end) and detection edges
         starts = [_f(e.get(k)) for k in ('start', 'detect_start') if k in e]
         ends = [_f(e.get(k)) for k in ('end', 'detect_end') if k in e]
         start = min((v for v in starts if math.isfinite(v)), default=_NAN)
         end = math.inf if any(not math.isfinite(v) for v in ends) or not ends else max(ends)
-        if math.isfinite(start):
-            keep &= ~((time >= start - guard) & (time <= end + guard))
+        if not math.isfinite(start):
+            continue
+        inside = np.flatnonzero((time >= start - guard) & (time <= end + guard))
+        if inside.size == 0:
+            lo = int(np.searchsorted(time, start - guard))
+            hi = lo - 1
+        else:
+            lo, hi = int(inside[0]), int(inside[-1])
+        while hi + 1 < n_all and hi >= 0 and moving[hi]:
+            hi += 1
+        while lo > 0 and lo <= n_all - 1 and moving[lo - 1]:
+            lo -= 1
+        keep[max(lo, 0) : hi + 1] = False
     n = int(keep.sum())
     if n == 0:
         return _NAN, _NAN, 0
@@ -444,7 +480,7 @@ def _summarise(
     events = [_event_row(e) for e in summary.get('events', [])]
     row['events'] = events
     t_f, m_f, a_f = np.asarray(times), np.asarray(means, dtype=float), np.asarray(armed, dtype=bool)
-    p_plat, p_std, n_plat = plateau_pressure(t_f, m_f, a_f, events, guard=guard)
+    p_plat, p_std, n_plat = plateau_pressure(t_f, m_f, a_f, events, guard=guard, floor=cfg.min_mean_pressure)
     row.update(plateau_pressure=p_plat, plateau_std=p_std, plateau_frames=n_plat)
     if n_plat == 0:
         row['notes'].append(
