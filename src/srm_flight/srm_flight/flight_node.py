@@ -492,7 +492,11 @@ class FlightNode(GraphNode):
                 msg.header.stamp = self._stamp(self._t_last())
                 msg.header.frame_id = FRAME
                 for name in ('elevation', 'range', 'apogee', 'burnout_speed', 'burnout_time', 'max_alpha',
-                             'flight_time', 'rail_exit_speed', 'rail_exit_time', 'total_impulse'):
+                             'flight_time', 'rail_exit_speed', 'rail_exit_time', 'total_impulse',
+                             'critical_period', 'pitch_period', 'misalignment_angle', 'misalignment_offset',
+                             'dispersion_confidence', 'range_mean', 'range_sigma', 'safety_range_low',
+                             'safety_range_high', 'apogee_mean', 'apogee_sigma', 'max_alpha_q99865',
+                             'fraction_unstable', 'fraction_not_completed'):
                     setattr(msg, name, math.nan)
                 msg.elevation = math.radians(self.elevation_deg)
                 msg.rocket, msg.thrust_source = self.rocket.source, self._thrust_sub.topic_name
