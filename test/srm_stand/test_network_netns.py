@@ -356,3 +356,120 @@ def test_full_graph_split_matches_one_host(lab3: Lab, tmp_path: Path) -> None:
     assert c_one['/stand/pressure/block'] == _counts(BAG)['/stand/pressure/block']
     assert c_one.get('/flight/summary'), 'the one-host run has no /flight/summary (a flight node problem)'
     assert _summary(tmp_path / 'split') == _summary(tmp_path / 'one')
+
+
+# ---------------------------------------------------------------------------------------------
+# lab mode with mutual TLS (--tls): what the wheels can do instead of DDS Security
+# ---------------------------------------------------------------------------------------------
+
+
+def _keystore(path: Path, enclaves: list[str]) -> Path:
+    from srm_stand import security
+
+    security.create_keystore(path, domain=int(os.environ['ROS_DOMAIN_ID']))
+    for name in enclaves:
+        security.create_enclave(path, name)
+    return path
+
+
+def _sensors(path: Path) -> set[str]:
+    """sensor_id of every /stand/pressure/block message of a bag."""
+    from rclpy.serialization import deserialize_message
+
+    cls = bag_io.message_class('srm_interfaces/msg/SampleBlock')
+    reader = bag_io.open_reader(path)
+    try:
+        return {deserialize_message(raw, cls).sensor_id
+                for _, _, raw in bag_io.iter_raw(reader, ['/stand/pressure/block'])}
+    finally:
+        reader.close()
+
+
+def _tls_run(lab: Lab, tmp_path: Path, *, intruders: bool) -> tuple[int, dict[str, str]]:
+    """Stand A: TLS discovery server + ``srm run --tls`` (replay + recorder); control room B: a
+    recorder (``recorder_ctl``); with ``intruders``, three on host C that know the server's
+    address (a plain lab-mode client, a Fast DDS client over TCP without TLS, one with a
+    certificate of another keystore), each publishing forged blocks and subscribing.
+    Returns (blocks recorded on B, each intruder's last line)."""
+    (a, b, c), (addr_a, _, addr_c) = lab.hosts, lab.addrs
+    ks = _keystore(tmp_path / 'ks', ['/srm/replay', '/srm/recorder', '/srm/discovery_server'])
+    foreign = _keystore(tmp_path / 'foreign', ['/srm/recorder'])
+    server = f'{addr_a}:11811'
+    env = dict(os.environ, SRM_NETWORK='lab', SRM_DISCOVERY_SERVER=server, SRM_TLS=str(ks))
+    py = sys.executable
+    ds = _in_ns(a, [py, '-m', 'srm_stand.cli', 'discovery-server', '--listen', addr_a, '--tls', str(ks)],
+                tmp_path / 'ds.log', env)
+    # intruder profiles, written the way the nodes' are, then disarmed
+    good = network.tls_profile_xml(addr_c, (addr_a, 11811), ks, '/srm/recorder')
+    no_tls = tmp_path / 'no_tls.xml'
+    no_tls.write_text(re.sub(r'<tls>.*?</tls>', '', good, flags=re.S))
+    other = tmp_path / 'other_ca.xml'
+    other.write_text(network.tls_profile_xml(addr_c, (addr_a, 11811), foreign, '/srm/recorder'))
+    profile_env = {**_intruder_env(None), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SYSTEM_DEFAULT'}
+    who = {'udp_client': _intruder_env(server),
+           'tcp_no_tls': {**profile_env, 'FASTRTPS_DEFAULT_PROFILES_FILE': str(no_tls)},
+           'other_ca': {**profile_env, 'FASTRTPS_DEFAULT_PROFILES_FILE': str(other)}} if intruders else {}
+    procs: list[subprocess.Popen[bytes]] = []
+    stand = None
+    try:
+        time.sleep(1.5)
+        # node names are unique in the graph: the stand's barrier checks 'recorder' by name
+        rec_b = _in_ns(b, [py, '-m', 'srm_stand.recorder_node', '--ros-args', '-r', '__node:=recorder_ctl',
+                           '-p', 'topics:=[/stand/pressure/block]', '-p', f'output:={tmp_path / "rec_b"}'],
+                       tmp_path / 'rec_b.log', {**env, 'SRM_ENCLAVE': '/srm/recorder'})
+        procs.append(rec_b)
+        for name, ienv in who.items():
+            procs.append(_in_ns(c, [py, '-c', INTRUDER, '20'], tmp_path / f'{name}.log', ienv))
+        time.sleep(3.0)
+        args = ['--network', 'lab', '--discovery-server', server, '--tls', str(ks), '--bag', str(BAG),
+                '--rate', '1', '--no-analysis', '--no-flight', '--record', str(tmp_path / 'rec_a'),
+                '--', '-p', 'graph_wait_nodes:=[recorder,recorder_ctl]',  # and the control room's
+                '-p', 'qos_depth:=1000']  # history for the blocks sent while TLS connects
+        stand = _Launcher(a, args, tmp_path / 'stand.log', env)
+        stand.wait_for('replay finished', 120)
+        assert all(p.poll() is None for p in procs[1:]), 'an intruder ended before the replay did'
+        for p in procs[1:]:
+            assert p.wait(timeout=60) == 0
+        time.sleep(1.0)
+    finally:
+        if stand is not None:
+            stand.stop()
+        for p in procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        ds.send_signal(signal.SIGINT)
+        ds.wait(timeout=10)
+    assert 'TCP + TLS' in (tmp_path / 'ds.log').read_text()
+    assert _counts(tmp_path / 'rec_a')['/stand/pressure/block'] == _counts(BAG)['/stand/pressure/block']
+    lines = {name: (tmp_path / f'{name}.log').read_text().strip().splitlines()[-1] for name in who}
+    return _counts(tmp_path / 'rec_b').get('/stand/pressure/block', 0), lines
+
+
+@pytest.mark.flaky(reruns=2)  # Fast DDS 2.14 TCP + TLS discovery under load (docs/network.md)
+def test_tls_graph_over_two_hosts(lab3: Lab, tmp_path: Path) -> None:
+    """`--network lab --tls KS` (TCP + TLS, certificates of the keystore): the control room's
+    recorder gets every block of the stand's replay."""
+    if not BAG.exists():
+        pytest.skip(f'{BAG} not generated')
+    got, _ = _tls_run(lab3, tmp_path, intruders=False)
+    assert got == _counts(BAG)['/stand/pressure/block']
+
+
+@pytest.mark.flaky(reruns=2)
+def test_tls_intruders_receive_and_inject_nothing(lab3: Lab, tmp_path: Path) -> None:
+    """With `--tls`, three intruders that know the server's address (no TLS over UDP, TCP
+    without TLS, a certificate of another keystore) receive no block, and none of their forged
+    blocks is recorded: the control room holds at most the bag's blocks, all of them real."""
+    if not BAG.exists():
+        pytest.skip(f'{BAG} not generated')
+    got, lines = _tls_run(lab3, tmp_path, intruders=True)
+    assert 0 < got <= _counts(BAG)['/stand/pressure/block']
+    assert _sensors(tmp_path / 'rec_b') == _sensors(BAG)  # not one 'intruder' block
+    for name, last in lines.items():
+        received, published = (int(x) for x in re.findall(r'\d+', last))
+        assert published > 100 and received == 0, (name, last)

@@ -23,6 +23,7 @@ launcher gives its result to the child processes. This module does not import rc
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import ipaddress
 import os
@@ -34,7 +35,7 @@ from collections.abc import Mapping, MutableMapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from srm_stand.errors import NetworkError
+from srm_stand.errors import NetworkError, SrmStandError
 
 __all__ = [
     'DEFAULT_DISCOVERY_PORT',
@@ -68,6 +69,12 @@ ENV_NETWORK = 'SRM_NETWORK'
 ENV_DISCOVERY_SERVER = 'SRM_DISCOVERY_SERVER'
 ENV_INTERFACE = 'SRM_NETWORK_INTERFACE'
 ENV_SECURITY = 'SRM_SECURITY'
+ENV_TLS = 'SRM_TLS'
+ENV_ENCLAVE = 'SRM_ENCLAVE'
+#: enclave of the discovery server in a --tls keystore
+SERVER_ENCLAVE = '/srm/discovery_server'
+#: GUID prefix of discovery server 0 (what ROS_DISCOVERY_SERVER's first entry means)
+_SERVER_PREFIX = '44.53.00.5f.45.50.52.4f.53.49.4d.41'
 #: set once the discovery server answered, so that the launcher's children do not probe again
 _PROBED_ENV = 'SRM_DISCOVERY_SERVER_CHECKED'
 #: Fast DDS's default discovery server port (``fast-discovery-server -p``).
@@ -97,11 +104,19 @@ class NetworkConfig:
     interface : str or None
         IPv4 address of this host's interface on the lab network; None = the one that
         routes to the discovery server.
+    tls : Path or None
+        Keystore (``srm security create-keystore``) for mutual TLS between the hosts: TCP
+        instead of UDP, every participant presents its enclave's certificate and accepts
+        only peers whose certificate the keystore's identity CA issued (lab mode only).
+    enclave : str or None
+        Enclave of this process in the keystore (``/srm/<node>``), required with ``tls``.
     """
 
     mode: str = 'local'
     discovery_server: tuple[str, int] | None = None
     interface: str | None = None
+    tls: Path | None = None
+    enclave: str | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -111,6 +126,11 @@ class NetworkConfig:
                                f'or {ENV_DISCOVERY_SERVER})')
         if self.mode == 'local' and self.discovery_server is not None:
             raise NetworkError('--discovery-server is only used with --network lab')
+        if self.tls is not None and self.mode != 'lab':
+            raise NetworkError('--tls is only used with --network lab')
+        if self.tls is not None and not self.enclave:
+            raise NetworkError(f'--tls {self.tls}: no enclave for this node (set {ENV_ENCLAVE}=/srm/<node>; '
+                               'srm run sets it per node)')
 
 
 def _ipv4(text: str, what: str) -> str:
@@ -258,7 +278,10 @@ def config_from_env(env: Mapping[str, str]) -> NetworkConfig:
         iface = _ipv4(iface, ENV_INTERFACE)
     if mode == 'local' and server is not None:
         raise NetworkError(f'{ENV_DISCOVERY_SERVER} is set but {ENV_NETWORK} is not lab')
-    return NetworkConfig(mode=mode, discovery_server=server, interface=iface)
+    tls_text = env.get(ENV_TLS, '').strip()
+    tls = Path(tls_text).expanduser().resolve() if tls_text else None
+    return NetworkConfig(mode=mode, discovery_server=server, interface=iface, tls=tls,
+                         enclave=env.get(ENV_ENCLAVE, '').strip() or None)
 
 
 def _config_dirs() -> list[Path]:
@@ -340,7 +363,87 @@ def lab_profile_xml(interface: str) -> str:
 
 
 def _write_lab_profile(interface: str) -> Path:
-    text = lab_profile_xml(interface)
+    return _write_profile(lab_profile_xml(interface))
+
+
+def _tls_block(keystore: Path, enclave: str) -> str:
+    folder = keystore / 'enclaves' / enclave.lstrip('/')
+    return f"""      <tls>
+        <private_key_file>{folder / 'key.pem'}</private_key_file>
+        <cert_chain_file>{folder / 'cert.pem'}</cert_chain_file>
+        <verify_file>{folder / 'identity_ca.cert.pem'}</verify_file>
+        <verify_mode><verify>VERIFY_PEER</verify><verify>VERIFY_FAIL_IF_NO_PEER_CERT</verify></verify_mode>
+        <options><option>DEFAULT_WORKAROUNDS</option><option>NO_SSLV2</option><option>NO_SSLV3</option>
+          <option>NO_COMPRESSION</option></options>
+      </tls>
+"""
+
+
+def tls_profile_xml(interface: str, server: tuple[str, int], keystore: Path, enclave: str, *,
+                    server_side: bool = False) -> str:
+    """Fast DDS profile of the lab mode with mutual TLS (TCPv4 + TLS, shared memory on the host).
+
+    ``server_side``: the discovery server itself (SERVER, listening on ``server``); else a
+    SUPER_CLIENT of it, listening on a port the system assigns.
+    """
+    iface = str(ipaddress.IPv4Address(interface))
+    host, port = server
+    listen = port if server_side else 0
+    if server_side:
+        rtps = f"""      <prefix>{_SERVER_PREFIX}</prefix>
+      <userTransports><transport_id>srm_tls</transport_id></userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+      <builtin>
+        <discovery_config><discoveryProtocol>SERVER</discoveryProtocol></discovery_config>
+        <metatrafficUnicastLocatorList>
+          <locator><tcpv4><physical_port>{port}</physical_port><address>{host}</address></tcpv4></locator>
+        </metatrafficUnicastLocatorList>
+      </builtin>"""
+    else:
+        rtps = f"""      <userTransports>
+        <transport_id>srm_shm</transport_id>
+        <transport_id>srm_tls</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+      <builtin>
+        <discovery_config>
+          <discoveryProtocol>SUPER_CLIENT</discoveryProtocol>
+          <discoveryServersList>
+            <RemoteServer prefix="{_SERVER_PREFIX}">
+              <metatrafficUnicastLocatorList>
+                <locator><tcpv4><physical_port>{port}</physical_port><address>{host}</address></tcpv4></locator>
+              </metatrafficUnicastLocatorList>
+            </RemoteServer>
+          </discoveryServersList>
+        </discovery_config>
+      </builtin>"""
+    return f"""<?xml version="1.0" encoding="UTF-8" ?>
+<!-- Written by srm_stand.network for the lab-network mode with mutual TLS (docs/network.md):
+     TCPv4 + TLS on {iface} only, certificate of enclave {enclave}; peers must present a
+     certificate of the same identity CA. Shared memory between the nodes of this host. -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>srm_shm</transport_id>
+      <type>SHM</type>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>srm_tls</transport_id>
+      <type>TCPv4</type>
+      <listening_ports><port>{listen}</port></listening_ports>
+      <interfaceWhiteList><address>{iface}</address></interfaceWhiteList>
+{_tls_block(keystore, enclave)}    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="srm_lab_tls_participant" is_default_profile="true">
+    <rtps>
+{rtps}
+    </rtps>
+  </participant>
+{_WRITER_PROFILE}</profiles>
+"""
+
+
+def _write_profile(text: str) -> Path:
     digest = hashlib.sha256(text.encode()).hexdigest()[:16]
     path = _profile_cache() / f'{_LAB_PROFILE_PREFIX}{digest}.xml'
     if not path.is_file():
@@ -348,6 +451,46 @@ def _write_lab_profile(interface: str) -> Path:
         tmp.write_text(text)
         os.replace(tmp, path)  # atomic: concurrent nodes write the same content
     return path
+
+
+def check_discovery_server_tls(host: str, port: int, keystore: Path, enclave: str,
+                               timeout: float = 3.0) -> None:
+    """TLS handshake with the discovery server, presenting ``enclave``'s certificate.
+
+    Checks that the server listens, that its certificate comes from the keystore's identity
+    CA, and that it accepts ours (it requires one). Raises :class:`NetworkError` otherwise.
+    """
+    import ssl
+
+    folder = keystore / 'enclaves' / enclave.lstrip('/')
+    where = f'discovery server {host}:{port} (TLS)'
+    ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
+    ctx.check_hostname = False  # Fast DDS checks the chain, not host names
+    ctx.verify_mode = ssl.CERT_REQUIRED
+    try:
+        ctx.load_cert_chain(folder / 'cert.pem', folder / 'key.pem')
+        ctx.load_verify_locations(folder / 'identity_ca.cert.pem')
+    except (OSError, ssl.SSLError) as exc:
+        raise NetworkError(f'{folder}: cannot load the TLS certificate ({exc})') from None
+    try:
+        with socket.create_connection((host, port), timeout=timeout) as raw, \
+                ctx.wrap_socket(raw, server_hostname=host) as tls:
+            tls.settimeout(0.5)
+            with contextlib.suppress(TimeoutError):  # TLS 1.3: a refusal of our certificate
+                tls.recv(1)                           # arrives with the first read
+    except ConnectionRefusedError:
+        raise NetworkError(f'{where}: nothing listens there (start it with srm discovery-server '
+                           f'--listen {host} --port {port} --tls {keystore})') from None
+    except ssl.SSLCertVerificationError as exc:
+        raise NetworkError(f'{where}: its certificate is not from the identity CA of {keystore} '
+                           f'({exc.verify_message})') from None
+    except ssl.SSLError as exc:
+        raise NetworkError(f'{where}: TLS handshake refused ({exc.reason}): is it started with '
+                           f'--tls {keystore}?') from None
+    except TimeoutError:
+        raise NetworkError(f'{where}: no answer within {timeout:g} s') from None
+    except OSError as exc:
+        raise NetworkError(f'{where}: unreachable ({exc.strerror})') from None
 
 
 def configure_environment(config: NetworkConfig, env: MutableMapping[str, str]) -> MutableMapping[str, str]:
@@ -381,10 +524,17 @@ def configure_environment(config: NetworkConfig, env: MutableMapping[str, str]) 
     env[ENV_DISCOVERY_SERVER] = f'{host}:{port}'
     if config.interface:
         env[ENV_INTERFACE] = config.interface
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SYSTEM_DEFAULT'
+    if config.tls is not None:
+        assert config.enclave is not None
+        env[ENV_TLS] = str(config.tls)
+        env[ENV_ENCLAVE] = config.enclave
+        text = tls_profile_xml(iface, (host, port), config.tls, config.enclave)
+        env[_PROFILE_ENV] = str(_write_profile(text))
+        return env  # discovery server and SUPER_CLIENT role are in the profile
     env[_PROFILE_ENV] = str(_write_lab_profile(iface))
     env['ROS_DISCOVERY_SERVER'] = f'{host}:{port}'
     env['ROS_SUPER_CLIENT'] = 'TRUE'
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SYSTEM_DEFAULT'
     return env
 
 
@@ -403,9 +553,14 @@ def configure_process(env: MutableMapping[str, str] | None = None) -> NetworkCon
     """
     env = os.environ if env is None else env
     config = config_from_env(env)
+    if config.tls is not None:
+        check_tls_enclave(config.tls, config.enclave or '', env)
     if config.mode == 'lab' and env.get(_PROBED_ENV) != f'{config.discovery_server}':
         assert config.discovery_server is not None
-        check_discovery_server(*config.discovery_server)
+        if config.tls is not None:
+            check_discovery_server_tls(*config.discovery_server, config.tls, config.enclave or '')
+        else:
+            check_discovery_server(*config.discovery_server)
         env[_PROBED_ENV] = f'{config.discovery_server}'
     configure_environment(config, env)
     if env.get(ENV_SECURITY, '').strip():
@@ -413,6 +568,17 @@ def configure_process(env: MutableMapping[str, str] | None = None) -> NetworkCon
 
         configure_security(env)
     return config
+
+
+def check_tls_enclave(keystore: Path, enclave: str, env: Mapping[str, str]) -> None:
+    """The start-up checks of an enclave used for TLS (files, certificate, key, domain, signatures)."""
+    from srm_stand.security import validate_enclave
+
+    try:
+        domain = int(env.get('ROS_DOMAIN_ID', '0') or 0)
+    except ValueError:
+        raise NetworkError(f'ROS_DOMAIN_ID {env.get("ROS_DOMAIN_ID")!r}: not a number') from None
+    validate_enclave(keystore, enclave, domain=domain)
 
 
 def add_launcher_options(parser: object) -> None:
@@ -426,6 +592,9 @@ def add_launcher_options(parser: object) -> None:
                         f'default ${ENV_DISCOVERY_SERVER}')
     g.add_argument('--network-interface', metavar='ADDR', default=None,
                    help="this host's address on the lab network (default: the one routing to the server)")
+    g.add_argument('--tls', metavar='DIR', default=None,
+                   help='with --network lab: mutual TLS between the hosts with the certificates of a '
+                        'keystore (srm security): authentication and encryption, no per-topic permissions')
     g.add_argument('--security', metavar='DIR', default=None,
                    help='DDS Security keystore (srm security create-keystore): every node authenticates, '
                         'encrypts and obeys its enclave /srm/<node>\'s permissions')
@@ -444,34 +613,47 @@ def graph_environment(args: object, nodes: Sequence[str], base: Mapping[str, str
         One line naming the option, address or file.
     """
     base = os.environ if base is None else base
-    env = {k: v for k, v in base.items() if k in (ENV_NETWORK, ENV_DISCOVERY_SERVER, ENV_INTERFACE,
-                                                  ENV_SECURITY, 'ROS_DOMAIN_ID', 'RMW_IMPLEMENTATION')}
+    keep = (ENV_NETWORK, ENV_DISCOVERY_SERVER, ENV_INTERFACE, ENV_SECURITY, ENV_TLS, 'ROS_DOMAIN_ID',
+            'RMW_IMPLEMENTATION')
+    env = {k: v for k, v in base.items() if k in keep}
     for name, opt in ((ENV_NETWORK, 'network'), (ENV_DISCOVERY_SERVER, 'discovery_server'),
-                      (ENV_INTERFACE, 'network_interface'), (ENV_SECURITY, 'security')):
+                      (ENV_INTERFACE, 'network_interface'), (ENV_SECURITY, 'security'), (ENV_TLS, 'tls')):
         value = getattr(args, opt, None)
         if value is not None:
             env[name] = str(value)
     if env.get(ENV_DISCOVERY_SERVER) and not env.get(ENV_NETWORK):
         env[ENV_NETWORK] = 'lab'
-    config = config_from_env(env)
+    tls_nodes = [] if not env.get(ENV_TLS) else list(nodes)
+    from srm_stand.security import node_enclave
+
+    config = config_from_env({**env, ENV_ENCLAVE: node_enclave(nodes[0]) if nodes else ''})
+    per_node: dict[str, dict[str, str]] = {}
+    for node in tls_nodes:  # every node's certificate before anything starts
+        assert config.tls is not None
+        check_tls_enclave(config.tls, node_enclave(node), env)
+        per_node[node] = {ENV_ENCLAVE: node_enclave(node)}
     out = {ENV_NETWORK: config.mode}
     if config.mode == 'lab':
         assert config.discovery_server is not None
-        check_discovery_server(*config.discovery_server)
+        if config.tls is not None and tls_nodes:
+            check_discovery_server_tls(*config.discovery_server, config.tls, node_enclave(tls_nodes[0]))
+            out[ENV_TLS] = str(config.tls)
+        elif config.tls is None:
+            check_discovery_server(*config.discovery_server)
         out[ENV_DISCOVERY_SERVER] = '{}:{}'.format(*config.discovery_server)
         out[_PROBED_ENV] = f'{config.discovery_server}'
         if config.interface:
             out[ENV_INTERFACE] = config.interface
-    per_node: dict[str, dict[str, str]] = {}
     keystore_text = env.get(ENV_SECURITY, '').strip()
     if keystore_text:
-        from srm_stand.security import configure_security, node_enclave
+        from srm_stand.security import configure_security
 
         keystore = str(Path(keystore_text).expanduser().resolve())
         for node in nodes:
             node_env = {**env, ENV_SECURITY: keystore, 'ROS_SECURITY_ENCLAVE_OVERRIDE': node_enclave(node)}
             configure_security(node_env)  # raises on the first bad enclave / no plugins
-            per_node[node] = {ENV_SECURITY: keystore, 'ROS_SECURITY_ENCLAVE_OVERRIDE': node_enclave(node)}
+            per_node.setdefault(node, {}).update({ENV_SECURITY: keystore,
+                                                  'ROS_SECURITY_ENCLAVE_OVERRIDE': node_enclave(node)})
     return out, per_node
 
 
@@ -589,29 +771,43 @@ def discovery_server_main(argv: Sequence[str] | None = None) -> int:
                         help='IPv4 address of this host to listen on (default 127.0.0.1; '
                              'the lab interface address for other hosts to reach it)')
     parser.add_argument('--port', type=int, default=DEFAULT_DISCOVERY_PORT,
-                        help=f'UDP port (default {DEFAULT_DISCOVERY_PORT})')
+                        help=f'UDP port, or TCP port with --tls (default {DEFAULT_DISCOVERY_PORT})')
+    parser.add_argument('--tls', metavar='DIR', default=None,
+                        help=f'mutual TLS over TCP with the keystore DIR (enclave {SERVER_ENCLAVE}: '
+                             f'srm security create-enclave DIR {SERVER_ENCLAVE})')
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    env = dict(os.environ)
     try:
         listen = _ipv4(args.listen, '--listen')
         if not 1 <= args.port <= 65535:
             raise NetworkError(f'--port {args.port}: outside 1..65535')
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        kind = socket.SOCK_STREAM if args.tls else socket.SOCK_DGRAM
+        with socket.socket(socket.AF_INET, kind) as probe:
+            if args.tls:  # as the server's TCP acceptor does: a port in TIME_WAIT is free
+                probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             try:
                 probe.bind((listen, args.port))
             except OSError as exc:
                 raise NetworkError(f'--listen {listen}:{args.port}: cannot bind ({exc.strerror})') from None
         exe = find_discovery_server()
-    except NetworkError as exc:
+        cmd = [str(exe), '-i', '0', '-l', listen, '-p', str(args.port)]
+        if args.tls:
+            keystore = Path(args.tls).expanduser().resolve()
+            check_tls_enclave(keystore, SERVER_ENCLAVE, env)
+            xml = _write_profile(tls_profile_xml(listen, (listen, args.port), keystore, SERVER_ENCLAVE,
+                                                 server_side=True))
+            cmd = [str(exe), '-i', '0', '-x', str(xml)]
+    except (NetworkError, SrmStandError) as exc:
         parser.exit(2, f'srm discovery-server: error: {exc}\n')
-    env = dict(os.environ)
-    env.pop(_PROFILE_ENV, None)  # the server's transports come from -l/-p only
+    env.pop(_PROFILE_ENV, None)  # the server's transports come from its arguments only
     for name in ('ROS_DISCOVERY_SERVER', 'ROS_SUPER_CLIENT'):
         env.pop(name, None)
-    print(f'srm discovery-server: listening on {listen}:{args.port}; on every host: '
-          f'--network lab --discovery-server {listen}:{args.port} '
-          f'(or {ENV_NETWORK}=lab {ENV_DISCOVERY_SERVER}={listen}:{args.port})', flush=True)
-    proc = subprocess.Popen([str(exe), '-i', '0', '-l', listen, '-p', str(args.port)], env=env,
-                            stdout=subprocess.DEVNULL)
+    tls_opt = f' --tls {args.tls}' if args.tls else ''
+    print(f'srm discovery-server: listening on {listen}:{args.port}{" (TCP + TLS)" if args.tls else ""}; '
+          f'on every host: --network lab --discovery-server {listen}:{args.port}{tls_opt} '
+          f'(or {ENV_NETWORK}=lab {ENV_DISCOVERY_SERVER}={listen}:{args.port}'
+          f'{f" {ENV_TLS}={args.tls}" if args.tls else ""})', flush=True)
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL)
 
     def forward(sig: int, _frame: object) -> None:
         if proc.poll() is None:

@@ -125,6 +125,7 @@ NODE_ROLES = {
     'flight': 'flight',
     'recorder': 'recorder',
     'foxglove': 'viewer',
+    'discovery_server': 'viewer',
 }
 
 
