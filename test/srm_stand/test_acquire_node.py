@@ -104,21 +104,25 @@ def _fields(msg: Any) -> dict[str, Any]:
     return out
 
 
-def _same(a: dict[str, Any], b: dict[str, Any]) -> bool:
+def _same(a: dict[str, Any], b: dict[str, Any], rel: float = 1e-5) -> bool:
+    """Field by field: ints and strings exactly, floats to ``rel`` (the analysis merges the blocks
+    it finds queued into one piece: live pace, as fast as possible and offline cut the same
+    samples differently, so filter states round differently in the last digits; 1e-5 of an
+    event time of 0.5 s is 5 us, a tenth of a sample at 20 kHz)."""
     for k, va in a.items():
         vb = b[k]
         if isinstance(va, np.ndarray):
             if not np.array_equal(va, vb, equal_nan=True):
                 return False
         elif isinstance(va, float):
-            if not (va == vb or (math.isnan(va) and math.isnan(vb)) or math.isclose(va, vb, rel_tol=1e-9)):
+            if not (va == vb or (math.isnan(va) and math.isnan(vb)) or math.isclose(va, vb, rel_tol=rel)):
                 return False
         elif va != vb:
             return False
     return True
 
 
-def _run_graph(tmp: Path, name: str, *, live: bool) -> Path:
+def _run_graph(tmp: Path, name: str, *, live: bool) -> tuple[Path, int, str]:
     record = tmp / ('live' if live else 'replay') / name
     if live:
         port = _free_port()
@@ -135,7 +139,7 @@ def _run_graph(tmp: Path, name: str, *, live: bool) -> Path:
                     '--to',
                     f'tcp://127.0.0.1:{port}',
                     '--rate',
-                    '0',
+                    '1',  # live pace, as a DAQ streams (the flight node watches for a silent thrust)
                 ],
                 capture_output=True,
                 text=True,
@@ -155,8 +159,7 @@ def _run_graph(tmp: Path, name: str, *, live: bool) -> Path:
             time.sleep(3.0)
         finally:
             rc = run.stop()
-    assert rc == 0, run.text
-    return record
+    return record, rc, run.text
 
 
 def _offline_events(bag: Path) -> list[dict[str, Any]]:
@@ -201,8 +204,17 @@ EVENT_KEYS = (
 @pytest.mark.slow
 @pytest.mark.parametrize('name', BAGS)
 def test_daq_sim_through_srm_run_source_equals_replay(tmp_path: Path, name: str) -> None:
-    replay = _run_graph(tmp_path, name, live=False)
-    live = _run_graph(tmp_path, name, live=True)
+    replay, rc_replay, text_replay = _run_graph(tmp_path, name, live=False)
+    live, rc_live, text_live = _run_graph(tmp_path, name, live=True)
+    # the live graph ends as the replayed one does (0, or the same problems reported: e.g. a flight
+    # that the data leaves INCOMPLETE); both lines are in the output
+    assert rc_live == rc_replay, text_live
+    problems = sorted(
+        ln.split('error: ', 1)[1] for ln in text_replay.splitlines() if 'srm run: error: ' in ln
+    )
+    assert problems == sorted(
+        ln.split('error: ', 1)[1] for ln in text_live.splitlines() if 'srm run: error: ' in ln
+    ), text_live
     ev_l = [_fields(m) for m in _messages(live, '/analysis/events')]
     # the live graph's events are the analysis of the whole bag, field by field
     offline = _offline_events(ROOT / 'bags' / name)

@@ -231,7 +231,7 @@ class _Publishers:
             # Subscribers (the analysis) must know the firing before its first block: a block
             # taken first would be analysed under the previous firing and then reset.
             self.firing_pub.wait_for_all_acked(Duration(seconds=2.0))
-            time.sleep(0.02)
+            time.sleep(0.2)  # ... and have taken it: the analysis resets on a firing that comes late
         self._decim.clear()
         self.node.get_logger().info(
             f'record {rs.record}: '
