@@ -26,6 +26,8 @@ from _report import machine_line, update_section
 from soak_util import VIOLENT, WALL_TIMED, busy_loops, domain_env, median, offline_range, run_graph
 
 RANGE_RTOL = 1e-6
+#: the flight node's post-burnout dispersion (issue 13: seconds of Monte Carlo) is off: this soaks the graph
+FORWARD = ('--', '-p', 'dispersion_samples:=0')
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -55,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
                     break
                 rec = work / f'r{rate:g}_{i}'
                 cmd = [sys.executable, '-m', 'srm_stand.cli', 'run', '--bag', str(args.bag),
-                       '--rate', f'{rate:g}', '--record', str(rec), '--stop-when-done']
+                       '--rate', f'{rate:g}', '--record', str(rec), '--stop-when-done', *FORWARD]
                 run = run_graph(cmd, run_dir=rec, env=env, timeout=300)
                 stats = run.stats
                 flight = stats.get('results', {}).get('flight', {})
@@ -80,7 +82,8 @@ def main(argv: list[str] | None = None) -> int:
              f'{machine_line()} Bag `{args.bag.name}`, {args.busy} busy-loop processes on the 2 cores during '
              f'every run; the machine was also shared with other engineers (load average at the end '
              f'{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f}). Command per run: '
-             '`srm run --bag BAG --rate R --record DIR --stop-when-done`.',
+             '`srm run --bag BAG --rate R --record DIR --stop-when-done -- -p dispersion_samples:=0` '
+             '(the flight node\'s post-burnout dispersion off).',
              f'`srm fly --thrust BAG --elevation 45`: range {ref:.3f} m.', '',
              '| rate | runs | failed | distinct live ranges | live range, m | rel. diff. vs srm fly '
              '| counts identical* | published - recorded | median wall |',

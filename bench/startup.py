@@ -16,6 +16,8 @@ import argparse
 import os
 import shutil
 import sys
+import tempfile
+from pathlib import Path
 
 from _report import machine_line, update_section
 from soak_util import ROOT, domain_env, median, run_graph
@@ -35,7 +37,10 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     env = domain_env()
     cmd = ([str(ROOT / 'srm')] if args.command == 'srm' else [sys.executable, '-m', 'srm_stand.cli'])
-    cmd += ['demo', '--no-report']
+    params = Path(tempfile.mkdtemp(prefix='srm-startup-')) / 'params.yaml'
+    # the flight node's post-burnout dispersion (issue 13) runs for seconds after the flight by design
+    params.write_text('flight:\n  ros__parameters:\n    dispersion_samples: 0\n')
+    cmd += ['demo', '--no-report', '--params-file', str(params)]
     firsts, closes, walls, failures = [], [], [], []
     for i in range(args.runs):
         run = run_graph(cmd, run_dir=None, env=env)
@@ -55,7 +60,8 @@ def main(argv: list[str] | None = None) -> int:
         print('no successful run:\n' + '\n'.join(failures), file=sys.stderr)
         return 1
     load = os.getloadavg()
-    shown = ' '.join(['./srm' if args.command == 'srm' else 'python -m srm_stand.cli', 'demo', '--no-report'])
+    shown = ' '.join(['./srm' if args.command == 'srm' else 'python -m srm_stand.cli', 'demo', '--no-report',
+                      '--params-file P.yaml'])
     ok1 = f"<= {TARGET_FIRST_BLOCK_S:g} s ({'met' if max(firsts) <= TARGET_FIRST_BLOCK_S else 'NOT met'})"
     m1 = f'{median(firsts):.2f} s | {max(firsts):.2f} s'
     m2 = f'{median(closes):.2f} s | {max(closes):.2f} s'
@@ -65,7 +71,9 @@ def main(argv: list[str] | None = None) -> int:
 {machine_line()} Load average at the end {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} (1/5/15 min; the
 machine has 2 cores and was shared with other engineers' test runs, so these are loaded-machine figures).
 Command: `{shown}`
-(bag `sprm01_233K_violent`, rate 1, 1.8 s firing), {len(firsts)} successful runs of {args.runs}.
+(bag `sprm01_233K_violent`, rate 1, 1.8 s firing; `P.yaml` sets the flight node's
+`dispersion_samples: 0`: its post-burnout dispersion runs for seconds by design), {len(firsts)} successful
+runs of {args.runs}.
 
 | quantity | median | max | target |
 |---|---|---|---|
