@@ -192,12 +192,20 @@ def test_default_graph_listens_on_loopback_only(tmp_path: Path) -> None:
                 *extra, '--', '-p', 'loop:=true'], _user_shell_env())
     seen: dict[str, set[network.SocketEntry]] = {}
     try:
-        t_end = time.monotonic() + 60
+        t_end = time.monotonic() + 90
         while time.monotonic() < t_end and run.proc.poll() is None and len(run.pids()) < 5 - len(extra):
             time.sleep(0.2)
-        time.sleep(5.0)  # rclpy up, discovery done, blocks flowing
         pids = run.pids()
         assert len(pids) >= 5 - len(extra), '\n'.join(run.lines)
+
+        def dds_up(pid: int) -> bool:
+            try:
+                return any(e.protocol.startswith('udp') for e in network.process_sockets([pid])[pid])
+            except NetworkError:
+                return True  # exited: reported below
+        while time.monotonic() < t_end and not all(dds_up(p) for p in pids.values()):
+            time.sleep(0.5)  # a loaded machine takes a while to start rclpy in five processes
+        time.sleep(2.0)  # discovery done, blocks flowing
         for _ in range(3):
             for name, pid in pids.items():
                 try:
@@ -287,3 +295,79 @@ def test_node_refuses_unreachable_discovery_server(tmp_path: Path) -> None:
         f': discovery server 127.0.0.1:{port}: nothing listens there '
         f'(start it with srm discovery-server --listen 127.0.0.1 --port {port})')
     assert not (tmp_path / 'rec').exists()
+
+
+# ---------------------------------------------------------------------------------------------
+# --tls: profile, settings, TLS probe of a real discovery server
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope='module')
+def tls_keystores(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    from srm_stand import security
+
+    root = tmp_path_factory.mktemp('tls')
+    domain = int(os.environ.get('ROS_DOMAIN_ID', '0'))
+    out = []
+    for name in ('ks', 'foreign'):
+        ks = root / name
+        security.create_keystore(ks, domain=domain)
+        for enclave in ('/srm/replay', network.SERVER_ENCLAVE):
+            security.create_enclave(ks, enclave)
+        out.append(ks)
+    return out[0], out[1]
+
+
+def test_tls_settings_and_profile(tls_keystores: tuple[Path, Path]) -> None:
+    ks, _ = tls_keystores
+    with pytest.raises(NetworkError, match=r'--tls is only used with --network lab'):
+        config_from_env({'SRM_TLS': str(ks)})
+    with pytest.raises(NetworkError, match=r'--tls .*: no enclave for this node \(set SRM_ENCLAVE='):
+        config_from_env({'SRM_NETWORK': 'lab', 'SRM_DISCOVERY_SERVER': '127.0.0.1:1', 'SRM_TLS': str(ks)})
+    env = {'SRM_NETWORK': 'lab', 'SRM_DISCOVERY_SERVER': '127.0.0.1:11900', 'SRM_TLS': str(ks),
+           'SRM_ENCLAVE': '/srm/replay', 'ROS_DISCOVERY_SERVER': 'stale'}
+    configure_environment(config_from_env(env), env)
+    assert 'ROS_DISCOVERY_SERVER' not in env and 'ROS_SUPER_CLIENT' not in env  # the profile says it
+    root = ElementTree.parse(env['FASTRTPS_DEFAULT_PROFILES_FILE']).getroot()
+    tcp = next(d for d in root.iter(f'{NS}transport_descriptor') if d.findtext(f'{NS}type') == 'TCPv4')
+    assert [a.text for a in tcp.iter(f'{NS}address')] == ['127.0.0.1']
+    tls = tcp.find(f'{NS}tls')
+    assert tls is not None
+    assert tls.findtext(f'{NS}cert_chain_file') == str(ks / 'enclaves' / 'srm' / 'replay' / 'cert.pem')
+    assert {v.text for v in tls.iter(f'{NS}verify')} == {'VERIFY_PEER', 'VERIFY_FAIL_IF_NO_PEER_CERT'}
+    assert root.findtext(f'.//{NS}discoveryProtocol') == 'SUPER_CLIENT'
+    assert not [d for d in root.iter(f'{NS}transport_descriptor') if d.findtext(f'{NS}type') == 'UDPv4']
+
+
+def test_tls_probe_of_a_real_server(tls_keystores: tuple[Path, Path]) -> None:
+    """`srm discovery-server --tls`: the handshake probe passes with the keystore's enclave and
+    names the problem with a certificate of another keystore or with nothing listening."""
+    ks, foreign = tls_keystores
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(('127.0.0.1', 0))
+        port = int(s.getsockname()[1])
+    with pytest.raises(NetworkError, match=rf'server 127.0.0.1:{port} \(TLS\): nothing listens there'):
+        network.check_discovery_server_tls('127.0.0.1', port, ks, '/srm/replay')
+    proc = subprocess.Popen([sys.executable, '-m', 'srm_stand.cli', 'discovery-server', '--port', str(port),
+                             '--tls', str(ks)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert proc.stdout is not None
+        assert '(TCP + TLS)' in proc.stdout.readline()
+        t_end = time.monotonic() + 15
+        while True:
+            try:
+                network.check_discovery_server_tls('127.0.0.1', port, ks, '/srm/replay')
+                break
+            except NetworkError:
+                if time.monotonic() > t_end:
+                    raise
+                time.sleep(0.3)
+        with pytest.raises(NetworkError, match=rf'discovery server 127.0.0.1:{port} \(TLS\): its certificate is '
+                           r'not from the identity CA of .*foreign'):
+            network.check_discovery_server_tls('127.0.0.1', port, foreign, '/srm/replay')
+    finally:
+        proc.send_signal(2)
+        assert proc.wait(timeout=15) == 0
+    res = _srm('discovery-server', '--port', str(port), '--tls', str(ks / 'nowhere'))
+    assert res.returncode == 2
+    assert re.search(r'error: keystore .*nowhere: not a directory', res.stderr.strip())
