@@ -362,7 +362,7 @@ def test_tls_probe_of_a_real_server(tls_keystores: tuple[Path, Path]) -> None:
                 if time.monotonic() > t_end:
                     raise
                 time.sleep(0.3)
-        with pytest.raises(NetworkError, match=rf'discovery server 127.0.0.1:{port} \(TLS\): its certificate is '
+        with pytest.raises(NetworkError, match=rf'server 127.0.0.1:{port} \(TLS\): its certificate is '
                            r'not from the identity CA of .*foreign'):
             network.check_discovery_server_tls('127.0.0.1', port, foreign, '/srm/replay')
     finally:
