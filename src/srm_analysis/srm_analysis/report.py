@@ -1140,8 +1140,10 @@ def make_report(
     info = (
         f'<table><tr><th>run</th><td>{html.escape(str(run.path))}</td></tr>'
         + (
-            f'<tr><th>firing</th><td>{html.escape(f.scenario)}: motor {html.escape(f.motor)}, propellant '
-            f'{html.escape(f.propellant)}, T_i {f.grain_temperature:g} K</td></tr>'
+            f'<tr><th>firing</th><td>{html.escape(f.scenario or "unknown")}: motor '
+            f'{html.escape(f.motor or "unknown")}, propellant {html.escape(f.propellant or "unknown")}, T_i '
+            + (f'{f.grain_temperature:g} K' if math.isfinite(f.grain_temperature) else 'unknown')
+            + '</td></tr>'
             if f
             else '<tr><th>firing</th><td>no /stand/firing message</td></tr>'
         )
