@@ -150,7 +150,8 @@ def main() -> int:
         f'{machine_line()} Load average at the end: {load:.1f} (2 cores shared by the team: CPU times are '
         'inflated by contention).',
         '',
-        f'Offline trajectory (`simulate`, RK45 rtol 1e-6), thrust `{off["source"]}`, CPU time '
+        f'Offline trajectory (`simulate`: the batch core\'s float loop, DP5 rtol 1e-5, steps on every '
+        f'thrust sample while burning, plus the critical-period probe), thrust `{off["source"]}`, CPU time '
         'per full flight (rail + burn + ballistic to impact), median of 7 (max):',
         '',
         '| elevation | CPU median | CPU max | time of flight | range | target |',
