@@ -9,6 +9,7 @@ CAP_NET_ADMIN).
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import shutil
@@ -311,7 +312,9 @@ def _summary(path: Path) -> dict[str, object]:
         reader.close()
     assert raws, f'{path}: no /flight/summary'
     msg = deserialize_message(raws[-1], cls)
-    return {f: getattr(msg, f) for f in msg.get_fields_and_field_types() if f != 'header'}
+    # NaN (no reference trajectory) compares unequal to itself: compare it as text
+    values = {f: getattr(msg, f) for f in msg.get_fields_and_field_types() if f != 'header'}
+    return {f: 'nan' if isinstance(v, float) and math.isnan(v) else v for f, v in values.items()}
 
 
 def test_full_graph_split_matches_one_host(lab3: Lab, tmp_path: Path) -> None:
