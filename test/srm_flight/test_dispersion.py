@@ -422,3 +422,32 @@ def test_dispersion_of_a_shipped_firing_reads_its_grain_temperature(rocket, spec
 
     T, src = firing_temperature(str(BAGS / 'sprm01_233K_violent'), None)
     assert T == 233.0 and src.endswith('/stand/firing')
+
+
+def test_cli_compare_dispersion_side_by_side(csv_source, tmp_path) -> None:
+    per = tmp_path / 'perturbed.csv'
+    c = synthetic_thrust(F_mean=42000.0, rate=250.0, shift=(0.1, 0.5, -0.3))
+    np.savetxt(per, np.column_stack([c.t, c.F]), delimiter=',', header='time_s,thrust_N', comments='')
+    res = _srm(
+        'compare',
+        '--nominal',
+        str(csv_source),
+        '--perturbed',
+        str(per),
+        '--elevation',
+        '30',
+        '--dispersion',
+        '--n',
+        '6',
+        '--seed',
+        '2',
+        '-o',
+        str(tmp_path / 'cmp'),
+        '--json',
+    )
+    assert res.returncode == 0, res.stderr
+    rows = {r['quantity']: r for r in json.loads(res.stdout)['dispersion']}
+    assert rows['range_m.mean']['perturbed'] < rows['range_m.mean']['nominal']  # 30 % less thrust for 0.4 s
+    assert rows['range_m.sigma']['nominal'] > 0 and rows['fraction_unstable']['nominal'] == 0.0
+    assert (tmp_path / 'cmp' / 'dispersion_summary.csv').stat().st_size > 100
+    assert (tmp_path / 'cmp' / 'dispersion_compare_30deg.png').stat().st_size > 1000

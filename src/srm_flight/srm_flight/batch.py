@@ -16,7 +16,7 @@ factors 0.2..10): each sample's trajectory depends on its own inputs only, so a 
 is the same number whether it is integrated alone (``srm fly``: ``n = 1``) or among a
 thousand others (``srm fly dispersion``). Steps end exactly at burnout (the thrust
 discontinuity); rail exit and impact are terminal events and apogee (theta crossing 0
-downwards) a recorded one, all located on the dense output by bisection (to ~1e-13 of
+downwards) a recorded one, all located on the dense output by bisection (to ~1e-10 of
 the step).
 
 Wind: ``w(y) = w_s f(y) + sum_k A_k cos(kappa_k y + phi_k)`` m/s along +x (positive =
@@ -725,7 +725,7 @@ class BatchFlight:
         K: list[np.ndarray],
         h: np.ndarray,
         fun: Any,
-        iters: int = 48,
+        iters: int = 34,
     ) -> np.ndarray:
         """theta in (0, 1] where ``fun(Y)`` (negative at 0, >= 0 at 1) crosses zero (bisection)."""
         lo = np.zeros(len(h))
