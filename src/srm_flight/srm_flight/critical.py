@@ -33,7 +33,7 @@ import numpy as np
 __all__ = ['DECAY_FACTOR', 'PROBE_TIPOFF', 'PROBE_WINDOW', 'CriticalPeriod', 'critical_period']
 
 #: Disturbance given to the probe flight at rail exit: pitch rate, rad/s (small: linear response).
-PROBE_TIPOFF = 0.01
+PROBE_TIPOFF = 0.05
 #: The critical period ends when the response envelope has fallen to this fraction of its peak.
 DECAY_FACTOR = 1.0 / math.e
 #: The probe flies this long after ignition, s.
