@@ -49,6 +49,11 @@ def main() -> int:
     parser.add_argument('--firings', type=int, default=200, help='multiple of 20 (default 200)')
     parser.add_argument('--subset', type=int, default=10, help='firings for the flight / report timings')
     parser.add_argument('--keep', type=Path, help='keep the generated bags here')
+    parser.add_argument(
+        '--with-flights',
+        action='store_true',
+        help='also time the whole campaign with the default flight ranges',
+    )
     args = parser.parse_args()
     repeats = max(1, args.firings // 20)
     work = Path(tempfile.mkdtemp(prefix='srm-bench-campaign-'))
@@ -104,6 +109,11 @@ def main() -> int:
         summary_s = doc['timing']['summary_s']
         ok = sum(r['status'] == 'ok' for r in doc['firings'])
         fits = doc['sensitivity']
+        wall_all = None
+        if args.with_flights:
+            wall_all, _ = _run(
+                ['srm_analysis.campaign', str(bags_dir), '-o', str(work / 'all'), '--no-reports', '-q']
+            )
         # page in Chromium
         from _chromium import chromium_path, render
 
@@ -176,6 +186,11 @@ def main() -> int:
         f'{summary_s:.1f} s; CPU {cpu:.0f} s; largest process {max_rss_mb:.0f} MB RSS) | < 60 s: '
         f'{verdict} |',
     ]
+    if wall_all is not None:
+        lines.append(
+            f'| the same with the flight ranges at 45 and 20 deg (the default: `srm campaign DIR -o OUT '
+            f'--no-reports`) | {wall_all:.1f} s for {n} firings | (the target is for the summary) |'
+        )
     if renders:
         lines.append(
             f'| page ({page_kb:.0f} kB, {n} rows, 3 figures) in headless Chromium: navigation start to '
