@@ -232,6 +232,8 @@ def test_run_with_foxglove_serves_the_replayed_blocks(tmp_path: Path) -> None:
 ROOT = Path(__file__).resolve().parents[2]
 VIOLENT = ROOT / 'bags' / 'sprm01_233K_violent'
 EXTERNAL = ROOT.parent / 'shared' / 'external' / 'rosbag2'
+#: the flight node's post-burnout dispersion (issue 13) takes seconds; these tests are about the graph
+NO_DISPERSION = ('--', '-p', 'dispersion_samples:=0')
 
 
 def _node_pids(lines: list[str]) -> list[int]:
@@ -304,7 +306,7 @@ def test_flight_whose_record_begins_after_ignition_is_incomplete(tmp_path: Path)
     source = _thrust_bag(tmp_path / 'late', pre=0.0)
     record = tmp_path / 'rec'
     run = Launcher('run', '--bag', str(source), '--rate', '0', '--record', str(record), '--no-analysis',
-                   '--stop-when-done')
+                   '--stop-when-done', *NO_DISPERSION)
     try:
         assert run.wait(timeout=120) == 1, run.text
     finally:
@@ -321,7 +323,7 @@ def test_complete_flight_is_complete(tmp_path: Path) -> None:
     source = _thrust_bag(tmp_path / 'good', pre=0.2)
     record = tmp_path / 'rec'
     run = Launcher('run', '--bag', str(source), '--rate', '0', '--record', str(record), '--no-analysis',
-                   '--stop-when-done')
+                   '--stop-when-done', *NO_DISPERSION)
     try:
         assert run.wait(timeout=120) == 0, run.text
     finally:
@@ -363,20 +365,42 @@ def test_sigkill_of_the_launcher_leaves_no_orphan(tmp_path: Path) -> None:
         run.kill()
 
 
-@pytest.mark.parametrize('delay', [0.8, 2.5])
-def test_signal_during_startup_is_honoured_without_traceback(tmp_path: Path, delay: float) -> None:
-    # started from a script in the background: SIGINT arrives ignored (SIG_IGN) in the launcher
+def _catches_sigint(pid: int) -> bool:
+    """True once the process has a handler of its own for SIGINT (/proc/PID/status SigCgt)."""
+    try:
+        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+            if line.startswith('SigCgt:'):
+                return bool(int(line.split()[1], 16) & (1 << (signal.SIGINT - 1)))
+    except OSError:
+        pass
+    return False
+
+
+@pytest.mark.parametrize('when', ['launcher importing', 'nodes importing'])
+def test_signal_during_startup_is_honoured_without_traceback(tmp_path: Path, when: str) -> None:
+    # started from a script in the background: SIGINT arrives ignored (SIG_IGN) in the launcher,
+    # so the signal is honoured only if the launcher installs its own handler first thing
     cmd = (f'trap "" INT; exec {sys.executable} -m srm_stand.cli run --bag {VIOLENT} '
            f'--record {tmp_path / "rec"} -- -p loop:=true')
     proc = subprocess.Popen(['sh', '-c', cmd], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
+    reader.start()
     try:
-        time.sleep(delay)
+        t_end = time.monotonic() + 30
+        while time.monotonic() < t_end and not _catches_sigint(proc.pid):
+            time.sleep(0.002)
+        if when == 'nodes importing':
+            while time.monotonic() < t_end and not any('started srm_stand.replay_node' in ln for ln in lines):
+                time.sleep(0.01)
         proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=60)
+        proc.wait(timeout=60)
+        reader.join(timeout=5)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+    out = ''.join(lines)
     assert 'Traceback' not in out and 'KeyboardInterrupt' not in out
     assert 'Ctrl-C: stopping the nodes' in out or 'interrupted before any node started' in out, out
     assert proc.returncode in (0, 1, 130), out
@@ -458,7 +482,7 @@ def test_soak_under_load_same_result_nothing_lost(tmp_path: Path) -> None:
         for i in range(2):
             record = tmp_path / f'rec{i}'
             run = Launcher('run', '--bag', str(VIOLENT), '--rate', '0', '--record', str(record),
-                           '--stop-when-done')
+                           '--stop-when-done', *NO_DISPERSION)
             try:
                 assert run.wait(timeout=240) == 0, run.text
             finally:

@@ -58,6 +58,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'srm: unknown command {name!r}\n\n{_usage()}', file=sys.stderr)
         return 2
     module_name, func_name = COMMANDS[name][0].split(':')
+    if name in ('run', 'demo'):  # a stop signal while the launcher imports is honoured (issue 9)
+        importlib.import_module('srm_stand.stop_signals').catch_early()
     func = getattr(importlib.import_module(module_name), func_name)
     result = func(rest)
     return int(result or 0)

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
-from srm_stand import topics
+from srm_stand import stop_signals, topics
 from srm_stand.errors import NetworkError, ReplayError, SecurityError
 from srm_stand.graph_check import account, check_remaps, format_table, parse_remaps_args
 from srm_stand.network import add_launcher_options, graph_environment
@@ -51,7 +51,7 @@ STOP_ORDER = ('acquire', 'replay', 'foxglove', 'analysis', 'flight', 'recorder')
 SIGINT_TIMEOUT = 10.0
 SIGTERM_TIMEOUT = 5.0
 #: signals that stop the graph (SIGHUP: the terminal or SSH session closed)
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+STOP_SIGNALS = stop_signals.STOP_SIGNALS
 #: launcher name -> ROS node name (readiness reports, statistics)
 ROS_NAMES = {'recorder': 'recorder', 'analysis': 'analysis_node', 'flight': 'flight',
              'foxglove': 'foxglove_bridge', 'replay': 'replay_node', 'acquire': 'acquire_node'}
@@ -153,7 +153,11 @@ class Graph:
                 if not running:
                     break
                 for name in running:
-                    self.procs[name].send_signal(sig)
+                    proc = self.procs[name]
+                    # A node still in interpreter start-up (node_boot has no handlers yet) would print a
+                    # KeyboardInterrupt traceback on SIGINT; SIGTERM ends it silently instead.
+                    first = sig == signal.SIGINT and not _handles(proc.pid, signal.SIGTERM)
+                    proc.send_signal(signal.SIGTERM if first else sig)
                 t_end = math.inf if timeout is None else time.monotonic() + timeout
                 while running and time.monotonic() < t_end:
                     running = [n for n in running if not done(n)]
@@ -177,6 +181,17 @@ class Graph:
         """Wait until every node's output has been printed."""
         for t in self._threads:
             t.join(timeout=2.0)
+
+
+def _handles(pid: int, sig: int) -> bool:
+    """True if process ``pid`` has a handler of its own for ``sig`` (``/proc/PID/status`` SigCgt)."""
+    try:
+        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+            if line.startswith('SigCgt:'):
+                return bool(int(line.split()[1], 16) & (1 << (int(sig) - 1)))
+    except (OSError, ValueError):
+        pass
+    return True  # no /proc: assume the node handles it
 
 
 def _check_modules(modules: dict[str, str], notes: list[str]) -> set[str]:
@@ -428,6 +443,8 @@ class _StopSignals:
         self.event = threading.Event()
         self.signum = 0
         self._previous = {s: signal.signal(s, self._on_signal) for s in STOP_SIGNALS}
+        if stop_signals.received:  # arrived while the launcher was imported (srm_stand.cli)
+            self._on_signal(stop_signals.received[0], None)
 
     def _on_signal(self, signum: int, _frame: object) -> None:
         self.signum = self.signum or signum
