@@ -184,6 +184,8 @@ def main(argv: list[str] | None = None) -> int:
             '',
             machine_line(),
             f'Command: `python bench/analysis_latency.py --seconds {args.seconds:g} --sample-rate {fs:g}`',
+            f'Load average during the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores '
+            '(shared machine).',
             '',
             f'{fs / 1e3:g} kHz pressure in 10 ms SampleBlocks published at live pace for {args.seconds:g} s '
             'from the bench process, a 260 Hz zone (growth 150 /s to 8 % p2p/mean, 0.5 s hold, decay 80 /s) '

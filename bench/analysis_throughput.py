@@ -4,10 +4,12 @@ Run: ``python bench/analysis_throughput.py`` (in the env). Writes the ``analysis
 section of docs/benchmarks.md.
 
 * Throughput: the full :class:`srm_analysis.pipeline.Analyzer` (band-pass, STFT/PSD,
-  dominant mode, kernel mean, p2p/RMS, verdict, events), fed 3.28 s blocks as ``srm analyze``
-  does, on a synthetic 20 kHz record; CPU time of this process with BLAS/FFT threads
-  pinned to one. In the same run ``ShortTimeFFT.spectrogram`` (same window, hop and
-  linear detrend, frames inside the signal) on the same samples.
+  dominant mode, kernel mean, p2p/RMS, verdict, events and their refinement from the
+  envelope), fed 3.28 s blocks as ``srm analyze`` does, on synthetic records at 20 kHz and
+  100 kHz (the same physical signal: settings are durations); CPU time of this process with
+  BLAS/FFT threads pinned to one. In the same run ``ShortTimeFFT.spectrogram`` (same window,
+  hop and linear detrend, frames inside the signal) on the same samples, and the CPU time of
+  the event refinement alone (:meth:`_Sensor.refine`, per event).
 * Memory: peak traced allocation (tracemalloc) and peak RSS of a child process that streams
   records of two lengths through the analyzer, generating the samples block by block.
 """
@@ -42,40 +44,58 @@ FS = 20000.0
 class _Blk:
     __slots__ = ('first_index', 'sample_rate', 'samples', 'sensor_id', 'stamp_ns')
 
-    def __init__(self, first: int, x: np.ndarray) -> None:
-        self.sensor_id, self.sample_rate, self.first_index = 'p_head', FS, first
-        self.stamp_ns, self.samples = round(first * 1e9 / FS), x
+    def __init__(self, first: int, x: np.ndarray, fs: float = FS) -> None:
+        self.sensor_id, self.sample_rate, self.first_index = 'p_head', fs, first
+        self.stamp_ns, self.samples = round(first * 1e9 / fs), x
 
 
-def record_chunks(seconds: float, *, chunk: float = 1.0, seed: int = 1):
-    """A synthetic firing generated block by block: plateau 10 MPa, a 260 Hz zone, noise."""
+def record_chunks(seconds: float, *, chunk: float = 1.0, seed: int = 1, fs: float = FS):
+    """A synthetic record generated block by block: plateau 10 MPa, noise, and every 20 s a
+    0.6 s 260 Hz zone (growth 150 /s to 4 % p2p/mean, decay 80 /s), as in a firing."""
     rng = np.random.default_rng(seed)
-    n_chunk = round(chunk * FS)
-    total = round(seconds * FS)
+    n_chunk = round(chunk * fs)
+    total = round(seconds * fs)
     for start in range(0, total, n_chunk):
         n = min(n_chunk, total - start)
-        t = (start + np.arange(n)) / FS
+        t = (start + np.arange(n)) / fs
         x = 1e7 * np.clip(t / 0.05, 0, 1) + 2e4 * rng.standard_normal(n)
-        zone = (t % 20.0) > 12.0
-        x[zone] += 2e5 * np.sin(2 * np.pi * 260.0 * t[zone])
+        tau = t % 20.0 - 12.0
+        env = 0.04 / (1 + 19 * np.exp(-150 * np.clip(tau, 0, 0.6))) * np.exp(-80 * np.maximum(tau - 0.6, 0))
+        x += np.where(tau >= 0, 0.5 * env * 1e7 * np.sin(2 * np.pi * 260.0 * t), 0.0)
         yield start, x
 
 
-def throughput(seconds: float = 500.0, repeats: int = 3) -> dict[str, float]:
-    data = [(s, x) for s, x in record_chunks(seconds, chunk=64 * 1024 / FS)]  # as srm analyze merges
+def throughput(seconds: float = 500.0, repeats: int = 3, fs: float = FS) -> dict[str, float]:
+    data = [(s, x) for s, x in record_chunks(seconds, chunk=3.2768, fs=fs)]  # as srm analyze merges
     x_all = np.concatenate([x for _, x in data])
     n = x_all.size
-    cfg = AnalysisConfig()
+    cfg, _ = AnalysisConfig().for_rate(fs)
     best = {'analyzer': np.inf, 'stft_only': np.inf, 'scipy': np.inf, 'scipy_nodetrend': np.inf}
     events = 0
+    refine: list[float] = []
+    from srm_analysis import pipeline
+
+    original = pipeline._Sensor.refine
+
+    def timed(self, ev):  # the refinement's own CPU time, per event
+        t = time.process_time()
+        original(self, ev)
+        refine.append(time.process_time() - t)
+
     for _ in range(repeats):
-        an = Analyzer(cfg, reference=ModelReference(p_eq=1e7), modes=[260.0], keep_statuses=False)
+        an = Analyzer(
+            AnalysisConfig(), reference=ModelReference(p_eq=1e7), modes=[260.0], keep_statuses=False
+        )
+        refine.clear()
+        pipeline._Sensor.refine = timed
         t0 = time.process_time()
         for s, x in data:
-            an.feed(_Blk(s, x))
-        events = len(an.finish()) + len(an.summary()['sensors']['p_head']['events'])
+            an.feed(_Blk(s, x, fs))
+        an.finish()
         best['analyzer'] = min(best['analyzer'], time.process_time() - t0)
-        stft = StreamingSTFT(cfg.stft(), FS)
+        pipeline._Sensor.refine = original
+        events = len(an.summary()['sensors']['p_head']['events'])
+        stft = StreamingSTFT(cfg.stft(), fs)
         buf = FrameBuffer(cfg.window_length, cfg.hop)
         t0 = time.process_time()
         for _, x in data:
@@ -83,7 +103,7 @@ def throughput(seconds: float = 500.0, repeats: int = 3) -> dict[str, float]:
                 stft.psd(view[0])
         best['stft_only'] = min(best['stft_only'], time.process_time() - t0)
         sft = scipy.signal.ShortTimeFFT.from_window(
-            'hann', FS, cfg.window_length, cfg.window_length - cfg.hop, fft_mode='onesided2X', scale_to='psd'
+            'hann', fs, cfg.window_length, cfg.window_length - cfg.hop, fft_mode='onesided2X', scale_to='psd'
         )
         p1 = (n - cfg.window_length) // cfg.hop + 1
         t0 = time.process_time()
@@ -93,8 +113,10 @@ def throughput(seconds: float = 500.0, repeats: int = 3) -> dict[str, float]:
         sft.spectrogram(x_all, p0=0, p1=p1, k_offset=cfg.window_length // 2)
         best['scipy_nodetrend'] = min(best['scipy_nodetrend'], time.process_time() - t0)
     return {
+        'fs': fs,
         'samples': n,
         'events': events,
+        'refine_per_event': float(np.median(refine)) if refine else float('nan'),
         **{k: v for k, v in best.items()},
         **{f'{k}_rate': n / v for k, v in best.items()},
     }
@@ -130,36 +152,46 @@ def memory(lengths: tuple[float, float] = (60.0, 600.0)) -> list[dict[str, float
 
 
 def main() -> int:
-    tp = throughput()
+    seconds = float(os.environ.get('BENCH_SECONDS', '500'))
+    rates = [throughput(seconds, fs=FS), throughput(seconds / 5, fs=100_000.0)]
     mem = memory()
-    ratio = tp['analyzer'] / tp['scipy']
-    ok_rate = tp['analyzer_rate'] >= 20e6
     body = [
         '## Offline analysis throughput (`bench/analysis_throughput.py`)',
         '',
         machine_line(),
         'Command: `python bench/analysis_throughput.py` (BLAS threads pinned to 1; best of 3; CPU time).',
+        f'Load average during the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (shared machine).',
         '',
-        f'Record: {tp["samples"] / 1e6:.1f} M samples at 20 kHz (synthetic 10 MPa firing with 260 Hz zones), '
-        'fed as 3.28 s blocks (64 hops, as `srm analyze` merges blocks); defaults (window 4096, hop 1024, '
-        'Hann, linear detrend).',
+        f'Records: {rates[0]["samples"] / 1e6:.1f} M samples at 20 kHz and {rates[1]["samples"] / 1e6:.1f} M '
+        'at 100 kHz of the same physical signal (10 MPa plateau, noise, a 0.6 s 260 Hz zone every 20 s), fed '
+        'as 3.28 s blocks (as `srm analyze` merges blocks); defaults (window 0.2048 s, hop 0.0512 s, Hann, '
+        'linear detrend: 4096/1024 samples at 20 kHz, 20480/5120 at 100 kHz).',
         '',
-        '| what | CPU time, s | throughput, M samples/s |',
-        '|---|---|---|',
-        f'| full `Analyzer` (band-pass, STFT/PSD, mode, mean, p2p/RMS, verdict) | {tp["analyzer"]:.3f} | '
-        f'{tp["analyzer_rate"] / 1e6:.1f} |',
-        f'| streaming STFT/PSD alone (`FrameBuffer` + `StreamingSTFT.psd`) | {tp["stft_only"]:.3f} | '
-        f'{tp["stft_only_rate"] / 1e6:.1f} |',
-        f'| `scipy.signal.ShortTimeFFT.spectrogram` (same frames, linear detrend) | {tp["scipy"]:.3f} | '
-        f'{tp["scipy_rate"] / 1e6:.1f} |',
-        f'| `ShortTimeFFT.spectrogram` without detrend (same frames) | {tp["scipy_nodetrend"]:.3f} | '
-        f'{tp["scipy_nodetrend_rate"] / 1e6:.1f} |',
-        '',
-        f'Target >= 20 M samples/s: **{"met" if ok_rate else "NOT met"}** '
-        f'({tp["analyzer_rate"] / 1e6:.1f} M/s). Full analyzer / ShortTimeFFT time: **{ratio:.2f}x** '
-        f'(target <= 1.5x: {"met" if ratio <= 1.5 else "NOT met"}); STFT part alone / ShortTimeFFT: '
-        f'{tp["stft_only"] / tp["scipy"]:.2f}x; full analyzer / ShortTimeFFT without detrend: '
-        f'{tp["analyzer"] / tp["scipy_nodetrend"]:.2f}x.',
+        '| rate | what | CPU time, s | throughput, M samples/s |',
+        '|---|---|---|---|',
+    ]
+    for tp in rates:
+        khz = f'{tp["fs"] / 1e3:g} kHz'
+        body += [
+            f'| {khz} | full `Analyzer` (band-pass, STFT/PSD, mode, mean, p2p/RMS, verdict, events '
+            'refined) | '
+            f'{tp["analyzer"]:.3f} | {tp["analyzer_rate"] / 1e6:.1f} |',
+            f'| {khz} | streaming STFT/PSD alone (`FrameBuffer` + `StreamingSTFT.psd`) | '
+            f'{tp["stft_only"]:.3f} | '
+            f'{tp["stft_only_rate"] / 1e6:.1f} |',
+            f'| {khz} | `scipy.signal.ShortTimeFFT.spectrogram` (same frames, linear detrend) | '
+            f'{tp["scipy"]:.3f} | {tp["scipy_rate"] / 1e6:.1f} |',
+        ]
+    body.append('')
+    for tp in rates:
+        ok_rate = tp['analyzer_rate'] >= 20e6
+        body.append(
+            f'- {tp["fs"] / 1e3:g} kHz: target >= 20 M samples/s **{"met" if ok_rate else "NOT met"}** '
+            f'({tp["analyzer_rate"] / 1e6:.1f} M/s); full analyzer / ShortTimeFFT time '
+            f'{tp["analyzer"] / tp["scipy"]:.2f}x; {tp["events"]} events, refinement (envelope edges, rates) '
+            f'{tp["refine_per_event"] * 1e3:.1f} ms CPU per event.'
+        )
+    body += [
         '',
         'Memory while streaming 10 ms blocks (child process per length):',
         '',
@@ -171,6 +203,11 @@ def main() -> int:
             f'| {m["seconds"]:.0f} | {m["seconds"] * FS / 1e6:.1f} M | {m["traced_peak"] / 2**20:.2f} | '
             f'{m["max_rss"] / 2**20:.1f} |'
         )
+    body.append('')
+    body.append(
+        '(20 kHz; the history kept to refine an event at its close is a fixed 6 s ring buffer, '
+        'event_history.)'
+    )
     grow = mem[1]['traced_peak'] / mem[0]['traced_peak']
     body += [
         '',
