@@ -533,3 +533,29 @@ def test_every_shipped_bag_verifies_with_crcs(capsys: pytest.CaptureFixture[str]
     out = capsys.readouterr().out
     assert out.count(': OK') == len([d for d in (REPO / 'bags').iterdir() if d.is_dir()]) >= 4
     assert 'without CRC' not in out
+
+
+def test_recording_with_an_older_message_definition_verifies_against_its_own_schema(
+        tmp_path: Path) -> None:
+    """A run recorded before a message gained fields decodes against the schema it carries."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    name = 'srm_interfaces/msg/InstabilityEvent'
+    old = 'std_msgs/Header header\nstring sensor_id\nuint32 event_id\nfloat64 start\nfloat64 end\n'
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg(old, name))
+    cls = store.types[name]
+    header = store.types['std_msgs/msg/Header'](
+        stamp=store.types['builtin_interfaces/msg/Time'](sec=1, nanosec=0), frame_id='')
+    bag = tmp_path / 'old_run'
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection('/analysis/events', name, typestore=store)
+        for k in range(5):
+            msg = cls(header=header, sensor_id='p_head', event_id=k, start=0.1 * k, end=0.1 * k + 0.05)
+            writer.write(conn, 1_000_000_000 + k, store.serialize_cdr(msg, name))
+    result = verify_bag(bag)
+    assert result.ok, result
+    # the same bytes under today's (longer) definition do not decode: the check is real
+    with pytest.raises(Exception):  # noqa: B017 - rosbags raises its own serde errors
+        bag_io.typestore().deserialize_cdr(store.serialize_cdr(msg, name), name)

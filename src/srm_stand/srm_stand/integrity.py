@@ -528,24 +528,27 @@ class _Decoder:
     """Decodability of CDR messages against their schemas (fast path for SampleBlock)."""
 
     def __init__(self) -> None:
-        self._funcs: dict[str, Callable[[bytes], str | None] | None] = {}
+        # keyed by type name and the schema text the file carries: a recording made with an
+        # older definition of one of our messages decodes against its own schema
+        self._funcs: dict[tuple[str, bytes], Callable[[bytes], str | None] | None] = {}
         self._store: Any = None
 
     def check(self, msgtype: str, schema: bytes, data: bytes) -> str | None:
-        func = self._funcs.get(msgtype, False)
+        key = (msgtype, bytes(schema))
+        func = self._funcs.get(key, False)
         if func is False:
-            func = self._make(msgtype, schema)
-            self._funcs[msgtype] = func
+            func = self._make(msgtype, key[1])
+            self._funcs[key] = func
         return None if func is None else func(data)
 
     def _make(self, msgtype: str, schema: bytes) -> Callable[[bytes], str | None] | None:
         from srm_stand.bag_io import SAMPLE_BLOCK_TYPE, normalize_type, typestore
 
         name = normalize_type(msgtype) if msgtype else ''
-        if name == SAMPLE_BLOCK_TYPE:
+        if name == SAMPLE_BLOCK_TYPE and _schema_is_current(name, schema):
             return _check_sample_block
         store = typestore()
-        if name not in store.types and schema:
+        if schema and not _schema_is_current(name, schema):
             try:
                 from rosbags.typesys import get_types_from_msg
 
@@ -574,8 +577,21 @@ def _fresh_store(types: dict[str, Any]) -> Any:
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS2_JAZZY)
-    store.register({k: v for k, v in types.items() if k not in store.types})
+    # the file's own definitions win over the built-in ones of the same name
+    store.register(types)
     return store
+
+
+def _schema_is_current(name: str, schema: bytes) -> bool:
+    """True when the file's schema for ``name`` is the definition this install knows."""
+    if not schema:
+        return True
+    from srm_stand.recorder import message_definition
+
+    try:
+        return message_definition(name).encode() == schema
+    except Exception:
+        return False
 
 
 _SB_HEAD = struct.Struct('<iI')
