@@ -13,7 +13,7 @@ import pytest
 from _chromium import chromium_path, render
 
 from srm_analysis.errors import ReportError
-from srm_analysis.report import find_runs, load_run, main
+from srm_analysis.report import find_runs, load_run, main, make_report
 from srm_stand.bag_io import (
     PRESSURE_BLOCK_TOPIC,
     SAMPLE_BLOCK_TYPE,
@@ -353,3 +353,9 @@ def test_progress_bar_on_a_terminal_only(raw_bag: Path, tmp_path: Path):
     assert 'step/s' in shown and '/8' in shown and 'spectrum' in shown
     quiet = _run_on_pty([str(raw_bag), '-o', str(tmp_path / 'b'), '--no-flight', '--quiet'])
     assert 'step' not in quiet and quiet.strip() == str(tmp_path / 'b' / 'report.html')
+
+
+def test_flight_note_says_the_thrust_was_derived_from_pressure(raw_bag: Path, tmp_path: Path):
+    page = make_report(raw_bag, tmp_path / 'fly').read_text()  # the bag has no thrust channel
+    assert 'no thrust channel: trajectory computed offline with srm_flight from a thrust derived from' in page
+    assert 'computed offline from its thrust' not in page
