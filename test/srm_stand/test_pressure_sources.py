@@ -163,3 +163,30 @@ def test_srm_report_reads_a_fluid_pressure_bag(ch, tmp_path):
         in page
     )
     assert 'id="fig-timeline"' in page
+
+
+@pytest.mark.parametrize(('kind', 'unit_factor'), [('fluid', 1.0), ('a64', 1e3)])
+def test_replay_bag_plays_standard_pressure_as_sample_blocks(ch, tmp_path, kind, unit_factor):
+    """srm play / srm run: the replay reads such a bag with SampleBlocks on /stand/pressure/block."""
+    from srm_stand.bag_io import PRESSURE_BLOCK_TOPIC, SAMPLE_BLOCK_TYPE
+    from srm_stand.replay import ReplayBag, decode_block
+
+    short = Channel(ch.sensor_id, ch.frame_id, ch.quantity, ch.unit, FS, ch.t0_ns, ch.samples[:2000])
+    bag = _write(tmp_path / kind, kind, short)
+    with ReplayBag(bag) as rb:
+        assert rb.topics[PRESSURE_BLOCK_TOPIC].msgtype == SAMPLE_BLOCK_TYPE
+        msgs = list(rb.messages())
+        blocks = [decode_block(m.raw) for m in msgs if m.topic == PRESSURE_BLOCK_TOPIC]
+        assert [m.log_ns for m in msgs] == sorted(m.log_ns for m in msgs)
+        assert any(m.topic == '/chamber/pressure' for m in msgs)  # the recorded topic still plays
+        got = np.concatenate([b.samples for b in blocks])
+        # a64 is kPa and carries no unit: read as Pa (the replay's default), so 1e-3 of the value
+        np.testing.assert_allclose(got * unit_factor, short.samples, rtol=1e-12)
+        assert [b.first_index for b in blocks] == list(np.cumsum([0] + [b.samples.size for b in blocks[:-1]]))
+        assert blocks[0].sample_rate == pytest.approx(FS)
+        later = [
+            decode_block(m.raw)
+            for m in rb.messages(start_ns=msgs[len(msgs) // 2].log_ns)
+            if m.topic == PRESSURE_BLOCK_TOPIC
+        ]
+        assert later and later[0].first_index > 0  # a seek keeps the record's indices

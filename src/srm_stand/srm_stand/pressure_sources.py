@@ -44,9 +44,11 @@ __all__ = [
     'STD_PRESSURE_TYPES',
     'PressureSource',
     'PressureSourceError',
+    'SampleBlockStream',
     'choose_pressure_topic',
     'iter_pressure_blocks',
     'read_pressure_channels',
+    'sample_block_stream',
     'sensor_id_for',
 ]
 
@@ -317,3 +319,134 @@ def read_pressure_channels(path: str | Path, **kwargs: Any) -> dict[str, bag_io.
     if not per:
         raise PressureSourceError(f'{path}: no pressure sample')
     return {sid: bag_io._concatenate(Path(path), blocks) for sid, blocks in per.items()}
+
+
+class SampleBlockStream:
+    """Standard-message pressure turned into SampleBlock messages inside a message stream (replay).
+
+    Built by :func:`sample_block_stream` for a bag whose pressure comes only as standard
+    messages; :meth:`convert` passes a log-time ordered stream of ``(topic, log_ns, raw)``
+    through and inserts, on :data:`srm_stand.bag_io.PRESSURE_BLOCK_TOPIC`, the CDR of a
+    SampleBlock each time ``block_duration`` of samples is complete (its log time: the
+    message carrying its last sample). Indices come from the stamps against the bag's first
+    one, so a seek (a stream that starts later) keeps them.
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        source: PressureSource,
+        *,
+        fs: float,
+        t0_ns: int,
+        factor: float,
+        count: int,
+        block_duration: float = 0.01,
+    ) -> None:
+        self.path, self.source, self.fs, self.t0_ns, self.factor = path, source, fs, t0_ns, factor
+        self.size = max(1, round(block_duration * fs))
+        self.block_count = (
+            max(1, -(-count // self.size)) if source.msgtype in (FLUID_PRESSURE, FLOAT64) else count
+        )
+
+    @property
+    def topic(self) -> str:
+        """The standard-message topic read."""
+        return self.source.topic
+
+    def convert(
+        self, stream: Iterator[tuple[str, int, bytes]], keep: set[str]
+    ) -> Iterator[tuple[str, int, bytes]]:
+        """``stream`` with SampleBlocks inserted; only topics in ``keep`` (and the blocks) come out."""
+        ts = bag_io.typestore()
+        src, fs = self.source, self.fs
+        period_ns = 1e9 / fs
+        per_sample = src.msgtype in (FLUID_PRESSURE, FLOAT64)
+        pend: list[float] = []
+        first = 0
+        frame = ''
+        nxt: int | None = None
+
+        def block(log_ns: int) -> tuple[str, int, bytes]:
+            b = bag_io.Block(
+                stamp_ns=int(self.t0_ns + round(first * period_ns)),
+                sensor_id=sensor_id_for(src.topic, frame),
+                frame_id=frame,
+                quantity='pressure',
+                unit='Pa',
+                sample_rate=fs,
+                first_index=first,
+                samples=np.asarray(pend, dtype=np.float64),
+            )
+            raw = ts.serialize_cdr(bag_io.block_to_msg(b), bag_io.SAMPLE_BLOCK_TYPE)
+            return bag_io.PRESSURE_BLOCK_TOPIC, log_ns, bytes(raw)
+
+        last_log = 0
+        for topic, log_ns, raw in stream:
+            if topic != src.topic:
+                yield topic, log_ns, raw
+                continue
+            if topic in keep:
+                yield topic, log_ns, raw
+            msg = ts.deserialize_cdr(raw, src.msgtype)
+            vals = _values(src.msgtype, msg) * self.factor
+            stamp = (_stamp_ns(msg) if src.msgtype == FLUID_PRESSURE else 0) or log_ns
+            if per_sample:
+                idx = round((stamp - self.t0_ns) / period_ns)
+            else:
+                idx = nxt if nxt is not None else round((log_ns - self.t0_ns) / period_ns)
+            if nxt is not None and idx < nxt:
+                continue  # repeated stamp
+            fr = msg.header.frame_id if src.msgtype == FLUID_PRESSURE else ''
+            if pend and (idx != nxt or fr != frame):
+                yield block(last_log)
+                pend = []
+            if not pend:
+                first, frame = idx, fr
+            pend.extend(vals.tolist())
+            nxt = idx + vals.size
+            last_log = log_ns
+            if len(pend) >= self.size:
+                yield block(log_ns)
+                pend = []
+        if pend:
+            yield block(last_log)
+
+
+def sample_block_stream(
+    path: str | Path, topics: dict[str, str], *, unit: str = 'Pa'
+) -> SampleBlockStream | None:
+    """A :class:`SampleBlockStream` for a bag with standard-message pressure and no SampleBlocks.
+
+    None when the bag has ``/stand/pressure/block``, or no (or an ambiguous) pressure topic,
+    or its rate cannot be estimated: the replay then plays the bag as recorded.
+    """
+    path = Path(path)
+    norm = {t: bag_io.normalize_type(m) for t, m in topics.items()}
+    if bag_io.PRESSURE_BLOCK_TOPIC in norm:
+        return None
+    try:
+        src = choose_pressure_topic(path, norm)
+    except PressureSourceError:
+        return None
+    factor = 1.0 if src.msgtype == FLUID_PRESSURE else _UNITS.get(unit.lower(), 1.0)
+    found: dict[str, Any] = {}
+
+    def on_source(_s: PressureSource, _how: str) -> None:
+        found['ok'] = True
+
+    try:
+        gen = iter_pressure_blocks(path, topic=src.topic, unit=unit, on_source=on_source)
+        first = next(gen, None)
+        gen.close()
+    except (PressureSourceError, BagError):
+        return None
+    if first is None:
+        return None
+    reader = bag_io.open_reader(path)
+    try:
+        count = sum(int(c.msgcount or 0) for c in reader.connections if c.topic == src.topic)
+    finally:
+        reader.close()
+    t0 = int(first.stamp_ns - round(first.first_index * 1e9 / first.sample_rate))
+    return SampleBlockStream(path, src, fs=first.sample_rate, t0_ns=t0, factor=factor, count=count)

@@ -189,6 +189,14 @@ class ReplayBag:
                               f"first chunk was written has nothing to replay; 'srm info {self.path}' "
                               'lists its topics)')
         self.start_ns = int(self._reader.start_time)
+        # pressure recorded only as standard messages (FluidPressure, Float64[Multi]Array):
+        # SampleBlocks made on the fly (srm_stand.pressure_sources), played on /stand/pressure/block
+        from srm_stand.pressure_sources import sample_block_stream
+
+        self._std = sample_block_stream(self.path, {t: i.msgtype for t, i in self.topics.items()})
+        if self._std is not None:
+            self.topics[PRESSURE_BLOCK_TOPIC] = TopicInfo(PRESSURE_BLOCK_TOPIC, SAMPLE_BLOCK_TYPE,
+                                                          self._std.block_count)
         # rosbags reports end_time as last log time + 1 ns.
         self.end_ns = int(self._reader.end_time) - 1
 
@@ -224,6 +232,12 @@ class ReplayBag:
         """
         wanted = self.topics if topics is None else topics
         on_damage = self._skipped if self.skip_damaged else None
+        if self._std is not None and PRESSURE_BLOCK_TOPIC in wanted:
+            keep = set(wanted) - {PRESSURE_BLOCK_TOPIC}
+            raw_stream = ((conn.topic, ts, raw) for conn, ts, raw in iter_raw(
+                self._reader, keep | {self._std.topic}, start_ns=start_ns, stop_ns=stop_ns,
+                on_damage=on_damage))
+            return (BagMessage(t, ts, raw) for t, ts, raw in self._std.convert(raw_stream, keep))
         return (BagMessage(conn.topic, ts, raw)
                 for conn, ts, raw in iter_raw(self._reader, wanted, start_ns=start_ns, stop_ns=stop_ns,
                                               on_damage=on_damage))
