@@ -418,8 +418,9 @@ def sample_block_stream(
 ) -> SampleBlockStream | None:
     """A :class:`SampleBlockStream` for a bag with standard-message pressure and no SampleBlocks.
 
-    None when the bag has ``/stand/pressure/block``, or no (or an ambiguous) pressure topic,
-    or its rate cannot be estimated: the replay then plays the bag as recorded.
+    None when the bag has ``/stand/pressure/block``, or no (or an ambiguous) pressure topic
+    (FluidPressure, or a numeric topic whose name contains ``press``), or its rate cannot be
+    estimated: the replay then plays the bag as recorded. Numeric topics carry no unit: Pa.
     """
     path = Path(path)
     norm = {t: bag_io.normalize_type(m) for t, m in topics.items()}
@@ -429,6 +430,8 @@ def sample_block_stream(
         src = choose_pressure_topic(path, norm)
     except PressureSourceError:
         return None
+    if src.msgtype != FLUID_PRESSURE and 'press' not in src.topic.lower():
+        return None  # a lone numeric topic of any name is not taken for pressure in a replay
     factor = 1.0 if src.msgtype == FLUID_PRESSURE else _UNITS.get(unit.lower(), 1.0)
     found: dict[str, Any] = {}
 
