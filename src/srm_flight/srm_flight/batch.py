@@ -649,10 +649,15 @@ class BatchFlight:
             vax = vv * cth - w
             vay = vv * sth
             calm = w == 0.0  # exactly the windless expressions there (samples independent)
-            va = np.where(calm, vv, np.maximum(np.hypot(vax, vay), 1e-9))
-            ce = np.where(calm, 1.0, (vax * cth + vay * sth) / va)
-            se = np.where(calm, 0.0, (vay * cth - vax * sth) / va)
-            alpha_a = np.where(calm, alpha, alpha - np.arctan2(se, ce))
+            va = np.maximum(np.hypot(vax, vay), 1e-9)
+            ce = (vax * cth + vay * sth) / va
+            se = (vay * cth - vax * sth) / va
+            alpha_a = alpha - np.arctan2(se, ce)
+            if calm.any():
+                va = np.where(calm, vv, va)
+                ce = np.where(calm, 1.0, ce)
+                se = np.where(calm, 0.0, se)
+                alpha_a = np.where(calm, alpha, alpha_a)
         else:
             va, ce, se, alpha_a = vv, 1.0, 0.0, alpha
         if self._aero_on:
@@ -684,6 +689,15 @@ class BatchFlight:
         s_t = sa * cd + ca * sd
         dY = np.empty_like(Y)
         dv = (F * c_t - drag * ce - lift * se) / m - g * sth
+        if not rail.any():  # free flight for every sample (the usual case): no masks
+            dY[0] = dv
+            dY[1] = ((F * s_t - drag * se + lift * ce) / m - g * cth) / vv
+            dY[2] = om
+            dY[3] = moment / inertia
+            dY[4] = vv * cth
+            dY[5] = vv * sth
+            dY[6] = -mdot
+            return dY, alpha_a, mach
         dY[0] = np.where(rail & (v <= 0.0) & (dv < 0.0), 0.0, dv)
         dY[1] = np.where(rail, 0.0, ((F * s_t - drag * se + lift * ce) / m - g * cth) / vv)
         dY[2] = np.where(rail, 0.0, om)
