@@ -45,6 +45,17 @@
         <initialPeersList>
           <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
         </initialPeersList>
+        <!-- Start-up of the graph (issue 9): announce every 50 ms during the first second and every
+             0.5 s afterwards (Fast DDS default: 5 x 100 ms, then 3 s), so that a node started a
+             little later than the others is discovered in a fraction of a second, not at the
+             next 3 s announcement; the replay's start-up barrier waits for exactly that. -->
+        <discovery_config>
+          <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+          <initialAnnouncements>
+            <count>20</count>
+            <period><sec>0</sec><nanosec>50000000</nanosec></period>
+          </initialAnnouncements>
+        </discovery_config>
       </builtin>
     </rtps>
   </participant>
