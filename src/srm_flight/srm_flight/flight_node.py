@@ -361,8 +361,13 @@ class FlightNode(GraphNode):
             self.table.append((ns - t0_ns) * 1e-9, F)
         self.peak = max(F, F0)
         self.last_above = (ns - t0_ns) * 1e-9
+        # error-controlled steps (not one per thrust sample): the 10 % CPU budget at 1 kHz
         self.flight = Flight(
-            self.rocket, self.table, elevation_deg=self.elevation_deg, output_dt=self.state_dt
+            self.rocket,
+            self.table,
+            elevation_deg=self.elevation_deg,
+            output_dt=self.state_dt,
+            knot_steps=False,
         )
         self.mode = _FLYING
         self.next_state_t = 0.0

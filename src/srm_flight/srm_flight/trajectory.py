@@ -243,6 +243,10 @@ class Flight:
     probe : bool
         Fly a disturbed copy alongside (its own steps; the flight is unchanged) to measure
         the initial critical period and the pitch period (:mod:`srm_flight.critical`).
+    knot_steps : bool
+        End the steps on every thrust sample while burning (default: the offline accuracy
+        and smoothness, the same flight as ``srm fly dispersion``). False (the live node's
+        CPU budget): error-controlled steps only, the range then within ~2e-4 of it.
     """
 
     def __init__(
@@ -263,6 +267,7 @@ class Flight:
         wind_profile: WindProfile | None = None,
         t_record: float = 1200.0,
         probe: bool = True,
+        knot_steps: bool = True,
     ) -> None:
         th0 = check_elevation(elevation_deg)
         if method != METHOD:
@@ -307,6 +312,7 @@ class Flight:
             record_events=True,
             t_stop=t_stop,
         )
+        self.batch.knot_steps[0] = bool(knot_steps)
         if self.probe:
             self.batch.knot_steps[1] = False  # the probe: error-controlled steps only (cheaper)
         if math.isfinite(thrust.cutoff):
