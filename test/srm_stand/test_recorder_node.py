@@ -351,8 +351,9 @@ def test_graph_topics_are_subscribed_up_front_and_reported_ready(ros_node, tmp_p
 
     reader = open_reader(out)
     try:
-        counts = {c.topic: c.msgcount for c in reader.connections
-                  if c.topic not in ('/rosout', '/parameter_events')}
+        counts = {c.topic: c.msgcount for c in reader.connections}
     finally:
         reader.close()
-    assert counts == {'/flight/summary': 1}  # the latched message recorded; no empty topic
+    # the latched summary recorded; no empty topic for the graph topics nobody published
+    # (the module's other tests leave latched /t*/stand/firing publishers behind: recorded too)
+    assert {t: n for t, n in counts.items() if t in topics.TOPICS} == {'/flight/summary': 1}

@@ -330,8 +330,8 @@ import os, signal, sys, time
 import rclpy
 from srm_stand import replay, replay_node
 _init = replay.ReplayBag.__init__
-def init(self, path):
-    _init(self, path)
+def init(self, path, **kwargs):
+    _init(self, path, **kwargs)
     os.kill(os.getpid(), signal.SIGTERM)
     t_end = time.monotonic() + 10
     while rclpy.ok() and time.monotonic() < t_end:  # rclpy shuts the context down from its own thread
