@@ -95,9 +95,10 @@ def test_flight_node_follows_thrust_and_publishes_summary(tmp_path: Path) -> Non
     with warnings.catch_warnings():
         warnings.simplefilter('ignore')
         ref = simulate(load_rocket(), curve, elevation_deg=30.0).summary
-    assert s.range == pytest.approx(ref.range, rel=0.01)
-    assert s.apogee == pytest.approx(ref.apogee, rel=0.01)
-    assert s.burnout_speed == pytest.approx(ref.burnout_speed, rel=0.01)
+    # the summary is flown from the whole received record through the offline path
+    assert s.range == pytest.approx(ref.range, rel=1e-6)
+    assert s.apogee == pytest.approx(ref.apogee, rel=1e-6)
+    assert s.burnout_speed == pytest.approx(ref.burnout_speed, rel=1e-6)
     assert s.statically_stable and s.has_reference and s.reference_source == str(ref_csv)
     # reference = the same thrust flown offline: the differences are the live-vs-offline ones
     assert s.d_range == pytest.approx(s.range - ref.range, abs=1e-6) and abs(s.d_range) < 0.01 * ref.range

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -494,6 +495,12 @@ def test_soak_under_load_same_result_nothing_lost(tmp_path: Path) -> None:
             p.wait()
     ranges = [r['results']['flight']['range'] for r in runs]
     assert ranges[0] == ranges[1] > 20000.0 and all(r['ok'] for r in runs)
+    from srm_flight.cli import fly  # the offline answer on the same bag (the demo's 45 deg)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore')
+        offline = fly(str(VIOLENT), 45.0).summary.range
+    assert ranges[0] == pytest.approx(offline, rel=1e-6)
     timed = ('/clock', '/stand/replay/status', '/diagnostics', '/flight/path')
     counts = [{t['topic']: t['recorded'] for t in r['topics'] if t['topic'] not in timed} for r in runs]
     assert counts[0] == counts[1]

@@ -25,6 +25,7 @@ import time
 import warnings
 from typing import Any
 
+import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.msg import Path
@@ -35,7 +36,7 @@ from srm_flight.atmosphere import isa_scalar
 from srm_flight.dynamics import State
 from srm_flight.errors import FlightError, FlightInputError
 from srm_flight.rocket import load_rocket
-from srm_flight.thrust import ThrustTable, load_thrust
+from srm_flight.thrust import ThrustTable, condition_thrust, load_thrust
 from srm_flight.trajectory import Flight, FlightResult, Phase, Summary, check_elevation, simulate
 from srm_interfaces.msg import FiringInfo, FlightState, FlightSummary, ReplayStatus
 from srm_stand import topics
@@ -331,7 +332,7 @@ class FlightNode(GraphNode):
         if self.burnout_fraction * self.peak <= F:
             self.last_above = t
         elif t - self.last_above >= self.hold:
-            self._complete(self.last_above)
+            self._complete()
             return
         t_int = t - self.hold
         if t_int >= self.next_state_t:
@@ -410,7 +411,7 @@ class FlightNode(GraphNode):
             # the replay has finished and we have every sample it published
             if self.mode == _FLYING:
                 self._incomplete(f'the replay ended {self._t_last():.3f} s after ignition, before burnout')
-                self._complete(self.last_above)
+                self._complete()
             elif self.mode == _WAITING and not self.graph_done:
                 what = 'no thrust' if self._expected_thrust == 0 else 'no ignition in the thrust'
                 self.get_logger().info(f'the replay published {what} on {name}: nothing to fly')
@@ -420,7 +421,7 @@ class FlightNode(GraphNode):
               and time.monotonic() - self._replay_seen > self.timeout):
             self._incomplete(f'{name} stopped {self._t_last():.3f} s after ignition, before burnout '
                              f'(silent for {self.timeout:g} s)')
-            self._complete(self.last_above)
+            self._complete()
 
     def _t_last(self) -> float:
         return ((self.last_ns or self.t0_ns) - self.t0_ns) * 1e-9
@@ -431,7 +432,7 @@ class FlightNode(GraphNode):
         self._drain_thrust()
         if self.mode == _FLYING:
             self._incomplete(f'the graph stopped {self._t_last():.3f} s after ignition, before burnout')
-            self._complete(self.last_above)
+            self._complete()
 
     # -- output -------------------------------------------------------------------------------
     def _stamp(self, t: float) -> Any:
@@ -477,15 +478,16 @@ class FlightNode(GraphNode):
         if len(self.path_poses) < 2000:
             self.path_poses.append(self._pose(self.flight.t, s.x, s.y, s.phi))
 
-    def _complete(self, t_burnout: float) -> None:
+    def _complete(self) -> None:
         assert self.flight is not None
         self.mode = _DONE
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter('always')
-                if self.flight.t < t_burnout:
-                    self.flight.advance(t_burnout)
-                result = self.flight.finish(t_burnout=t_burnout)
+                # The summary is flown from the whole received record through the offline
+                # path (condition_thrust + simulate, as `srm fly`): the same numbers as
+                # `srm fly` on the same thrust. The incremental flight fed /flight/state.
+                result = self._fly_record()
             self._log_warnings(caught)
         except FlightError as exc:
             self.get_logger().error(f'flight not completed: {exc}')
@@ -556,6 +558,20 @@ class FlightNode(GraphNode):
             self.get_logger().info(text)
         if not self._start_dispersion(summary_msg):
             self.mark_done()
+
+    def _fly_record(self) -> FlightResult:
+        """The flight of the whole received thrust record, conditioned as offline (``srm fly``)."""
+        assert self.table is not None
+        curve = condition_thrust(
+            np.asarray(self.table.t),
+            np.asarray(self.table.F),
+            name=self._thrust_sub.topic_name,
+            ignition_fraction=self.burnout_fraction,
+            max_gap=self.max_gap,
+            check_gaps=False,  # gaps were already reported (INCOMPLETE) as they arrived
+            note='live record',
+        )
+        return simulate(self.rocket, curve, elevation_deg=self.elevation_deg)
 
     # -- dispersion after burnout (issue 13) -----------------------------------------------------
     def _start_dispersion(self, msg: FlightSummary) -> bool:
