@@ -140,16 +140,21 @@ def _close(a: float, b: float | None) -> bool:
     return a == pytest.approx(b, rel=1e-9, abs=1e-9)
 
 
-def test_live_node_equals_offline_analysis(harness, bag, tmp_path):
+@pytest.mark.parametrize('firing_after', [0, 5], ids=['firing_first', 'firing_after_5_blocks'])
+def test_live_node_equals_offline_analysis(harness, bag, tmp_path, firing_after):
+    """Also when /stand/firing arrives after the first blocks (DDS does not order two topics):
+    the node holds them for it, so the record is analysed whole with the motor's reference."""
     out = tmp_path / 'offline.json'
     assert analyze_main([str(bag), '-o', str(out)]) == 0  # the offline command, its JSON
     expected = json.loads(out.read_text())['sensors']['p_head']
     node = start_node(MODULE, '-p', 'idle_timeout:=0.0', log_dir=tmp_path)
     try:
         harness.wait_matched()
+        blocks = list(iter_pressure_blocks(bag))
+        sent = harness.send_blocks(blocks[:firing_after])
         harness.send_firing(read_firing_info(bag))
-        harness.spin(1.0)
-        sent = harness.send_blocks(iter_pressure_blocks(bag))
+        harness.spin(1.0 if not firing_after else 0.05)
+        sent += harness.send_blocks(blocks[firing_after:])
         frames_expected = (sent * 200 - 4096) // 1024 + 1
         harness.spin(
             20.0, until=lambda: len([s for s in harness.statuses if s.frame_index >= 0]) >= frames_expected

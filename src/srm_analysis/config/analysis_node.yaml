@@ -93,3 +93,5 @@ analysis_node:
     spectrum_every: 1
     # no block for this long after data = end of data (close events), s; 0 = never
     idle_timeout: 1.0
+    # blocks arriving before /stand/firing are held this long for it (analysed whole with the motor reference), s; 0 = analyse at once
+    firing_wait: 0.5

@@ -106,6 +106,12 @@ _EXTRA: dict[str, tuple[Any, str, tuple[float, float] | None]] = {
         'no block for this long after data = end of data (close events), s; 0 = never',
         (0.0, 3600.0),
     ),
+    'firing_wait': (
+        0.5,
+        'blocks arriving before /stand/firing are held this long for it (analysed whole with '
+        'the motor reference), s; 0 = analyse at once',
+        (0.0, 60.0),
+    ),
 }
 _DIAG_LEVEL = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
 
@@ -132,8 +138,13 @@ class AnalysisNode(GraphNode):
         self.publish_spectrum = bool(p('publish_spectrum').value)
         self.spectrum_every = int(p('spectrum_every').value)
         self.idle_timeout = float(p('idle_timeout').value)
+        self.firing_wait = float(p('firing_wait').value)
         self.firing: FiringInfo | None = None
         self.analyzer = self._make_analyzer()
+        # Blocks that arrive before /stand/firing (another topic: DDS does not order them)
+        # wait for it, so that the record is analysed whole with its motor's reference.
+        self._held: list[SampleBlock] = []
+        self._held_since = 0.0
         latched = QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
         )
@@ -216,8 +227,9 @@ class AnalysisNode(GraphNode):
             reference_sensor=p('reference_sensor').value,
             config=self.config,
         )
-        for n in notes + notes2:
-            self.get_logger().warning(n)
+        # said when this analyzer gets its first block (not for the one built at start-up
+        # that a /stand/firing replaces before any data)
+        self._analyzer_notes = notes + notes2
         analyzer = Analyzer(self.config, reference=reference, modes=modes, keep_psd=self.publish_spectrum)
         analyzer.defer_refinement = True  # statuses first; events refined after (refine_pending)
         return analyzer
@@ -242,6 +254,7 @@ class AnalysisNode(GraphNode):
             f'firing {msg.scenario or "?"}: motor {msg.motor}, propellant {msg.propellant}, '
             f'T_i {msg.grain_temperature:g} K; modes {[round(f, 1) for f in self.analyzer.modes]}'
         )
+        self._release_held()
 
     def _on_replay(self, msg: ReplayStatus) -> None:
         if msg.state != ReplayStatus.STATE_FINISHED or self.graph_done:
@@ -297,6 +310,29 @@ class AnalysisNode(GraphNode):
         self._next_index[sid] = max(first + len(msg.samples), expected or 0)
 
     def _on_block(self, msg: SampleBlock) -> None:
+        if self.firing is None and self.firing_wait > 0:
+            if not self._held:
+                self._held_since = time.monotonic()
+            self._held.append(msg)
+            if time.monotonic() - self._held_since <= self.firing_wait:
+                return
+            self.get_logger().warning(
+                f'no {topics.STAND_FIRING.name} within {self.firing_wait:g} s of the first block: '
+                'analysing without the motor (no model reference)')
+            self._release_held()
+            return
+        self._analyse_block(msg)
+
+    def _release_held(self) -> None:
+        """Analyse the blocks held while waiting for /stand/firing, in arrival order."""
+        held, self._held = self._held, []
+        for m in held:
+            self._analyse_block(m)
+
+    def _analyse_block(self, msg: SampleBlock) -> None:
+        for note in self._analyzer_notes:
+            self.get_logger().warning(note)
+        self._analyzer_notes = []
         self._check_continuity(msg)
         try:
             block = _MsgBlock(msg)
@@ -320,6 +356,11 @@ class AnalysisNode(GraphNode):
             self._check_finished()
 
     def _on_timer(self) -> None:
+        if self._held and time.monotonic() - self._held_since > self.firing_wait:
+            self.get_logger().warning(
+                f'no {topics.STAND_FIRING.name} within {self.firing_wait:g} s of the first block: '
+                'analysing without the motor (no model reference)')
+            self._release_held()
         self._check_finished()
         if (
             self._open_data
@@ -339,6 +380,7 @@ class AnalysisNode(GraphNode):
 
     def end_of_data(self, reason: str) -> None:
         """Close and publish open events (end of data / shutdown)."""
+        self._release_held()
         self._publish_events(self.analyzer.finish(reason))
         self._open_data = False
 

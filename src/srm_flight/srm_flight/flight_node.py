@@ -641,15 +641,19 @@ class FlightNode(GraphNode):
         self.mark_done()
 
     def _stop_dispersion(self, why: str) -> None:
-        if self._disp_job is not None:
+        busy = self._disp_job is not None
+        if busy:
             self.get_logger().warn(f'dispersion abandoned: {why}')
             self._disp_job = None
             self.mark_done()
         if self._disp_pool is not None:
-            procs = list((getattr(self._disp_pool, '_processes', None) or {}).values())
-            self._disp_pool.shutdown(wait=False, cancel_futures=True)
-            for proc in procs:
-                proc.terminate()  # our own worker process
+            if busy:  # a worker still flying: stop it now
+                procs = list((getattr(self._disp_pool, '_processes', None) or {}).values())
+                self._disp_pool.shutdown(wait=False, cancel_futures=True)
+                for proc in procs:
+                    proc.terminate()  # our own worker process
+            else:  # an idle worker exits at once; waiting lets it release its semaphores
+                self._disp_pool.shutdown(wait=True)
             self._disp_pool = None
 
     def _summary_msg(self, result: FlightResult) -> FlightSummary:
