@@ -80,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     load = os.getloadavg()
     lines = ['## Soak of the live graph (`bench/soak.py`)', '',
              f'{machine_line()} Bag `{args.bag.name}`, {args.busy} busy-loop processes on the 2 cores during '
-             f'every run; the machine was also shared with other engineers (load average at the end '
+             f'every run (load average at the end '
              f'{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f}). Command per run: '
              '`srm run --bag BAG --rate R --record DIR --stop-when-done -- -p dispersion_samples:=0` '
              '(the flight node\'s post-burnout dispersion off).',
