@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from srm_analysis.campaign_fit import SensitivityFit, fit_sensitivity
+from srm_analysis.cli import jsonable
 
 __all__ = ['COLUMNS', 'events_text', 'flat_row', 'write_outputs']
 
@@ -125,19 +126,6 @@ def _pct(v: Any, *, sign: bool = False, digits: int = 1) -> str:
     return format(100 * float(v), f'{"+" if sign else ""}.{digits}f') + ' %' if _finite(v) else '-'
 
 
-def _json(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: _json(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json(v) for v in obj]
-    if isinstance(obj, float | np.floating):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
-
-
 # --------------------------------------------------------------------------- table files
 
 
@@ -162,7 +150,7 @@ def _write_tables(rows: list[dict[str, Any]], out: Path) -> tuple[list[str], str
         for k in columns:
             v = f.get(k)
             if k == 'events':
-                v = json.dumps(_json(r.get('events', [])))
+                v = json.dumps(jsonable(r.get('events', [])))
             data[k].append(v)
     arrays = {}
     for k, values in data.items():
@@ -401,7 +389,7 @@ def write_outputs(
     _write_sensitivity(fits, out)
     (out / 'campaign.json').write_text(
         json.dumps(
-            _json({
+            jsonable({
                 'inputs': list(inputs),
                 'timing': timing or {},
                 'firings': rows,

@@ -40,6 +40,7 @@ __all__ = [
     'analyze_main',
     'expand_bags',
     'iter_pressure_blocks',
+    'jsonable',
     'load_params_file',
     'unanalysed_sensors',
 ]
@@ -423,11 +424,12 @@ def _text(summary: dict[str, Any]) -> str:
     return '\n'.join(lines)
 
 
-def _jsonable(obj: Any) -> Any:
+def jsonable(obj: Any) -> Any:
+    """``obj`` with numpy scalars as Python numbers and non-finite floats as None (JSON)."""
     if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
+        return {k: jsonable(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, float | np.floating):
         v = float(obj)
         return v if math.isfinite(v) else None
@@ -626,7 +628,7 @@ def analyze_main(argv: Sequence[str] | None = None) -> int:
             return 1
         raise
     if single:
-        data = _jsonable(summary)
+        data = jsonable(summary)
         if args.output:
             args.output.write_text(json.dumps(data, indent=1) + '\n')
         if args.json:
@@ -647,7 +649,7 @@ def analyze_main(argv: Sequence[str] | None = None) -> int:
             for b in unanalysed_sensors(res):
                 print(f'srm analyze: {res["bag"]}: sensor {b}', file=sys.stderr)
                 status = 1
-    data = _jsonable(results)
+    data = jsonable(results)
     if args.output:
         args.output.write_text(json.dumps(data, indent=1) + '\n')
     if args.json:
