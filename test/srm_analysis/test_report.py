@@ -359,3 +359,51 @@ def test_flight_note_says_the_thrust_was_derived_from_pressure(raw_bag: Path, tm
     page = make_report(raw_bag, tmp_path / 'fly').read_text()  # the bag has no thrust channel
     assert 'no thrust channel: trajectory computed offline with srm_flight from a thrust derived from' in page
     assert 'computed offline from its thrust' not in page
+
+
+def test_run_recorded_with_older_message_definitions_reports(tmp_path: Path):
+    """A run recorded before fields were appended to FlightSummary (critical/pitch periods,
+    dispersion: the definition before they were added) and to SampleBlock (here: a writer
+    whose SampleBlock carries one more trailing field) decodes with the schemas it carries."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from srm_stand.bag_io import interface_definitions
+
+    fs_name = 'srm_interfaces/msg/FlightSummary'
+    text = interface_definitions()[fs_name]
+    old_fs = text[: text.index('float64 critical_period')]          # as recorded before the append
+    other_sb = interface_definitions()[SAMPLE_BLOCK_TYPE] + '\nfloat64 gain\n'
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg(old_fs, fs_name) | get_types_from_msg(other_sb, SAMPLE_BLOCK_TYPE))
+    T = store.types
+    ch = _pressure()
+    bag = tmp_path / 'old_run'
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c_block = w.add_connection(PRESSURE_BLOCK_TOPIC, SAMPLE_BLOCK_TYPE, typestore=store)
+        for b in split_blocks(ch, 200):
+            m = block_to_msg(b)
+            stamp = T['builtin_interfaces/msg/Time'](sec=m.header.stamp.sec, nanosec=m.header.stamp.nanosec)
+            old = T[SAMPLE_BLOCK_TYPE](
+                header=T['std_msgs/msg/Header'](stamp=stamp, frame_id=m.header.frame_id),
+                sensor_id=m.sensor_id, quantity=m.quantity, unit=m.unit,
+                sample_rate=m.sample_rate, first_index=m.first_index, samples=m.samples, gain=1.0)
+            w.write(c_block, b.available_ns, store.serialize_cdr(old, SAMPLE_BLOCK_TYPE))
+        c_fs = w.add_connection('/flight/summary', fs_name, typestore=store)
+        fields = {n: 0.0 for n in T[fs_name].__dataclass_fields__ if n != 'header'}
+        fields |= {'range': 21608.3, 'apogee': 7400.0, 'statically_stable': True, 'has_reference': False,
+                   'rocket': 'r127', 'thrust_source': 'old', 'reference_source': '', 'status': 0,
+                   'status_reason': ''}
+        msg = T[fs_name](header=T['std_msgs/msg/Header'](
+            stamp=T['builtin_interfaces/msg/Time'](sec=3, nanosec=0), frame_id=''), **fields)
+        w.write(c_fs, ch.t0_ns + 2_100_000_000, store.serialize_cdr(msg, fs_name))
+    # the check is real: today's definitions cannot decode these bytes
+    with pytest.raises(Exception):  # noqa: B017 - rosbags raises its own serde errors
+        typestore().deserialize_cdr(store.serialize_cdr(msg, fs_name), fs_name)
+    run = load_run(bag)
+    assert not [n for n in run.notes if 'reading stopped early' in n], run.notes
+    assert run.flight_summary['range'] == 21608.3 and 'critical_period' not in run.flight_summary
+    assert np.array_equal(run.channels['p_head'].samples, ch.samples)
+    out = tmp_path / 'out'
+    assert main([str(bag), '-o', str(out), '--quiet', '--no-flight']) == 0
+    assert 'reading stopped early' not in (out / 'report.html').read_text()

@@ -7,6 +7,9 @@ random bytes, a cut, a duplicated range, a deleted metadata.yaml. Each case chec
 * ``verify_bag`` flags every damaged bag and no intact one;
 * the reader ``srm analyze`` uses (``bag_io.iter_blocks``) either refuses with a BagError
   or returns exactly the blocks of the intact bag (never data from damaged bytes);
+* so do ``srm fly``'s thrust loader and ``srm import``'s bag reader; with
+  ``--skip-damaged`` they return only intact samples (gaps where the damage was) and list
+  the damaged spans;
 * ``recover_bag`` keeps every intact message (independently located with the ``mcap``
   library and a record walk written here), adds none that was not recorded, keeps the
   original as ``.orig`` and leaves a bag that verifies.
@@ -200,6 +203,77 @@ def _blocks(bag: Path) -> list[tuple[str, int, bytes]]:
     return [(b.sensor_id, b.first_index, b.samples.tobytes()) for b in bag_io.iter_blocks(bag)]
 
 
+def _one_line_with_fix(text: str, case: Path, where: str) -> None:
+    assert '\n' not in text and str(case) in text, (where, text)
+    assert 'srm verify' in text or 'srm record --recover' in text, (where, text)
+
+
+def _curve(bag: Path, damaged: list | None = None) -> object:
+    import warnings
+
+    from srm_flight.thrust import load_thrust
+
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore')        # bridged gaps, no burnout: ThrustDataWarning
+        return load_thrust(bag, damaged=damaged)
+
+
+def _same_samples(got: dict, ref: dict, where: str) -> None:
+    """Every sample read (outside the gaps) is the intact bag's sample at the same index."""
+    for sid, ch in got.items():
+        r = ref[sid]
+        idx = ch.first_index + np.arange(len(ch.samples))
+        keep = np.ones(len(idx), dtype=bool)
+        for index, missing in ch.gaps:
+            keep[index - ch.first_index:index - ch.first_index + missing] = False
+        k = idx[keep] - r.first_index
+        assert k.min() >= 0 and k.max() < len(r.samples), where
+        assert np.array_equal(ch.samples[keep], r.samples[k], equal_nan=True), f'samples differ: {where}'
+
+
+def _check_fly_and_import(case: Path, src: Path, where: str) -> None:
+    """``srm fly`` (load_thrust) and ``srm import`` (read_bag) on a damaged bag: without
+    --skip-damaged a one-line refusal or exactly the intact result; with it, only intact
+    samples, the damaged spans listed."""
+    from srm_flight.errors import ThrustDataError
+    from srm_stand.errors import DaqImportError
+    from srm_stand.importers.bags import read_bag
+    from srm_stand.importers.common import ImportOptions
+
+    ref_curve, ref_channels = _curve(src), bag_io.read_channels(src)
+    try:
+        curve = _curve(case)
+    except ThrustDataError as exc:
+        _one_line_with_fix(str(exc), case, where)
+    else:
+        assert np.array_equal(curve.F, ref_curve.F) and np.array_equal(curve.t, ref_curve.t), where
+    spans: list = []
+    try:
+        curve = _curve(case, spans)
+    except ThrustDataError as exc:        # not even openable (cut, damaged summary): recover first
+        assert 'srm record --recover' in str(exc), (where, str(exc))
+    else:
+        if spans:
+            assert curve.damage is not None and len(curve.damage.spans) == len(spans), where
+        else:
+            assert np.array_equal(curve.F, ref_curve.F), where
+    try:
+        channels, _ = read_bag(case, ImportOptions())
+    except DaqImportError as exc:
+        _one_line_with_fix(str(exc), case, where)
+    else:
+        _same_samples({c.sensor_id: c for c in channels}, ref_channels, where)
+        assert all(not c.gaps for c in channels), where
+    spans = []
+    try:
+        channels, _ = read_bag(case, ImportOptions(), damaged=spans)
+    except DaqImportError as exc:
+        assert 'srm record --recover' in str(exc), (where, str(exc))
+    else:
+        _same_samples({c.sensor_id: c for c in channels}, ref_channels, where)
+        assert bool(spans) == any(c.gaps for c in channels) or spans, where
+
+
 # --------------------------------------------------------------------------- the fault-injection set
 
 @pytest.mark.parametrize('kind', KINDS)
@@ -226,6 +300,7 @@ def test_fault_injection_mcap(bags: dict[str, Path], tmp_path: Path, name: str, 
             assert 'srm verify' in str(exc) or 'srm record --recover' in str(exc), str(exc)
         else:   # damage outside every message (an index or metadata record): same data as intact
             assert got == reference, f'reader returned data from damaged bytes: {where}'
+        _check_fly_and_import(case, src, where)
         intact = _intact_messages(original, damaged, kind, a, b)
         rec = recover_bag(case)
         kept = _messages(case)

@@ -181,7 +181,9 @@ def _fields(msg: Any, names: Sequence[str]) -> dict[str, Any]:
     return {n: getattr(msg, n, None) for n in names}
 
 
-def load_run(path: str | Path, *, skip_damaged: bool = False) -> RunData:
+def load_run(
+    path: str | Path, *, skip_damaged: bool = False, pressure_unit: str = 'Pa', plausibility: bool = True
+) -> RunData:
     """Read one run: sample channels, firing info and every analysis/flight topic present.
 
     Damaged data (``srm_stand.errors.DamagedBagError``) is a ReportError naming the span,
@@ -193,7 +195,7 @@ def load_run(path: str | Path, *, skip_damaged: bool = False) -> RunData:
     ReportError
         Not a readable bag, damaged (without ``skip_damaged``), or no pressure SampleBlock in it.
     """
-    from srm_stand.bag_io import iter_raw, open_reader, read_channels, read_firing_info, typestore
+    from srm_stand.bag_io import conn_typestore, iter_raw, open_reader, read_channels, read_firing_info
     from srm_stand.errors import BagError, DamagedBagError
 
     path = Path(path)
@@ -211,7 +213,9 @@ def load_run(path: str | Path, *, skip_damaged: bool = False) -> RunData:
             from srm_stand.pressure_sources import PressureSourceError, read_pressure_channels
 
             try:
-                run.channels.update(read_pressure_channels(path))
+                run.channels.update(
+                    read_pressure_channels(path, unit=pressure_unit, plausibility=plausibility)
+                )
             except PressureSourceError as exc:
                 if 'no pressure topic' not in str(exc):
                     raise
@@ -230,7 +234,6 @@ def load_run(path: str | Path, *, skip_damaged: bool = False) -> RunData:
         raise ReportError(str(exc)) from None
     if run.pressure_sensor() is None:
         raise ReportError(f'{path}: no pressure channel on /stand/pressure/block')
-    ts = typestore()
     wanted = {
         STATUS_TOPIC,
         EVENTS_TOPIC,
@@ -247,6 +250,7 @@ def load_run(path: str | Path, *, skip_damaged: bool = False) -> RunData:
     try:
         run.topics = {c.topic: c.msgtype for c in reader.connections}
         for conn, _, raw in iter_raw(reader, wanted, on_damage=None if damaged is None else damaged.append):
+            ts = conn_typestore(conn)  # the schema the run was recorded with (an older run still reports)
             if conn.msgtype not in ts.types:
                 continue
             msg = ts.deserialize_cdr(raw, conn.msgtype)
@@ -261,7 +265,7 @@ def load_run(path: str | Path, *, skip_damaged: bool = False) -> RunData:
             elif conn.topic == RESPONSE_TOPIC:
                 response_rows.append(
                     {
-                        n: getattr(msg, n)
+                        n: getattr(msg, n, math.nan)
                         for n in (
                             'grain_temperature',
                             'p_mean',
@@ -1026,6 +1030,8 @@ def make_report(
     offline_flight: bool = True,
     progress: Callable[[str], None] | None = None,
     skip_damaged: bool = False,
+    pressure_unit: str = 'Pa',
+    plausibility: bool = True,
 ) -> Path:
     """Write ``out_dir/report.html`` plus the PNG and CSV of every figure; returns the page.
 
@@ -1057,7 +1063,9 @@ def make_report(
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     step('read')
-    run = load_run(run_path, skip_damaged=skip_damaged)
+    run = load_run(
+        run_path, skip_damaged=skip_damaged, pressure_unit=pressure_unit, plausibility=plausibility
+    )
     step('analysis')
     try:
         _offline_analysis(run)
@@ -1237,6 +1245,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         action='store_true',
         help='report around damaged chunks (shaded, listed) instead of stopping',
     )
+    parser.add_argument(
+        '--pressure-unit',
+        default='Pa',
+        help='unit of a numeric (std_msgs) pressure topic: Pa (default), kPa, MPa, bar, psi '
+        '(FluidPressure is Pa)',
+    )
+    parser.add_argument(
+        '--no-plausibility',
+        action='store_true',
+        help='report such a topic even if its peak is implausible for the unit (outside 1 kPa..60 MPa)',
+    )
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     if not 0.0 < args.elevation < 90.0:
         parser.exit(2, f'srm report: --elevation must be in (0, 90) deg, got {args.elevation:g}\n')
@@ -1259,6 +1278,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         'reference': args.reference,
         'offline_flight': not args.no_flight,
         'skip_damaged': args.skip_damaged,
+        'pressure_unit': args.pressure_unit,
+        'plausibility': not args.no_plausibility,
     }
     status = 0
     results: dict[int, str] = {}

@@ -11,7 +11,10 @@
     ``fig24_alpha_omega_<el>deg.png``, ``fig25_phi_theta_<el>deg.png``, ``fig26_range.png``).
 
 SOURCE is a canonical bag directory, a ``.csv`` (time s, thrust N) or a RASP ``.eng`` file.
-Exit status: 0 ok, 1 bad input (one-line message on stderr), 2 usage error.
+Exit status: 0 ok, 1 bad input (one-line message on stderr; a damaged bag names the damaged
+span and points at ``srm verify`` / ``srm record --recover``), 2 usage error, 3 flown with
+``--skip-damaged`` but INCOMPLETE: damaged data inside the burn was bridged linearly, so
+the range is an estimate (the summary states the bridged time and impulse).
 """
 
 from __future__ import annotations
@@ -30,10 +33,13 @@ import numpy as np
 
 from srm_flight.errors import FlightError
 from srm_flight.rocket import load_rocket
-from srm_flight.thrust import load_thrust
+from srm_flight.thrust import ThrustCurve, ThrustDamage, load_thrust
 from srm_flight.trajectory import MISALIGNMENT_CONVENTION, FlightResult, check_elevation, simulate
 
-__all__ = ['SUMMARY_KEYS', 'TRAJECTORY_KEYS', 'compare_main', 'fly', 'main']
+__all__ = [
+    'SUMMARY_KEYS', 'TRAJECTORY_KEYS', 'compare_main', 'damage_json', 'damage_lines', 'fly', 'fly_curve',
+    'main',
+]
 
 SUMMARY_KEYS = (
     'range_m',
@@ -52,12 +58,45 @@ def _finite(value: Any) -> Any:
     return value
 
 
-def fly(thrust: str, elevation_deg: float, rocket: str = 'r127', *, motor: str | None = None) -> FlightResult:
-    """Load the rocket and the thrust source, and fly (see :func:`srm_flight.trajectory.simulate`)."""
+def fly(thrust: str, elevation_deg: float, rocket: str = 'r127', *, motor: str | None = None,
+        damaged: list[Any] | None = None) -> FlightResult:
+    """Load the rocket and the thrust source, and fly (see :func:`srm_flight.trajectory.simulate`).
+
+    ``damaged``: as in :func:`srm_flight.thrust.load_thrust` (a list: ``--skip-damaged``).
+    """
+    return fly_curve(thrust, elevation_deg, rocket, motor=motor, damaged=damaged)[0]
+
+
+def fly_curve(thrust: str, elevation_deg: float, rocket: str = 'r127', *, motor: str | None = None,
+              damaged: list[Any] | None = None) -> tuple[FlightResult, ThrustCurve]:
+    """:func:`fly`, also returning the thrust curve flown (its ``damage`` with ``damaged``)."""
     check_elevation(elevation_deg)
     r = load_rocket(rocket)
-    curve = load_thrust(thrust, motor=motor)
-    return simulate(r, curve, elevation_deg=elevation_deg)
+    curve = load_thrust(thrust, motor=motor, damaged=damaged)
+    return simulate(r, curve, elevation_deg=elevation_deg), curve
+
+
+def damage_lines(result: FlightResult, dmg: ThrustDamage | None) -> list[str]:
+    """What ``--skip-damaged`` skipped, for the text output (empty when nothing was damaged)."""
+    if dmg is None or not dmg.spans:
+        return []
+    if dmg.in_burn:
+        total = result.summary.contract().get('total_impulse_Ns', math.nan)
+        share = f' of {total:.4g} N s ({100 * dmg.bridged_impulse / total:.1f} %)' if total else ''
+        head = (f'  INCOMPLETE: damaged thrust data inside the burn, bridged linearly over '
+                f'{dmg.bridged_s:.3f} s: {dmg.bridged_impulse:.4g} N s{share} interpolated (or the record '
+                'cut while burning); the range is an estimate')
+    else:
+        head = '  damaged data outside the burn skipped (a gap carrying no thrust): the flight is unaffected'
+    return [head] + [f'    DAMAGED, skipped: {s}' for s in dmg.spans]
+
+
+def damage_json(dmg: ThrustDamage | None) -> dict[str, Any] | None:
+    """``--skip-damaged`` part of the JSON document (None without the option)."""
+    if dmg is None:
+        return None
+    return {'complete': not dmg.in_burn, 'spans': list(dmg.spans), 'bridged_s': dmg.bridged_s,
+            'bridged_impulse_Ns': dmg.bridged_impulse}
 
 
 def _report_warnings(caught: list[warnings.WarningMessage], prog: str) -> None:
@@ -107,24 +146,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument('--json', action='store_true', help='print the JSON document on stdout')
     parser.add_argument('--max-points', type=int, default=2000, help='trajectory points in JSON (<= 2000)')
+    parser.add_argument('--skip-damaged', action='store_true',
+                        help='fly around damaged chunks of a bag: each is a gap bridged linearly and listed; '
+                        'exit 3 (INCOMPLETE) when one falls inside the burn')
     ns = parser.parse_args(args)
     if not 2 <= ns.max_points <= 2000:
         parser.error('--max-points must be in [2, 2000]')
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter('always')
         try:
-            result = fly(ns.thrust, ns.elevation, ns.rocket, motor=ns.motor)
+            result, curve = fly_curve(ns.thrust, ns.elevation, ns.rocket, motor=ns.motor,
+                                      damaged=[] if ns.skip_damaged else None)
         except FlightError as exc:
             _report_warnings(caught, 'srm fly')
             print(f'srm fly: {exc}', file=sys.stderr)
             return 1
     _report_warnings(caught, 'srm fly')
+    dmg = damage_json(curve.damage)
+    status = 3 if dmg is not None and not dmg['complete'] else 0
     if ns.json:
-        json.dump(
-            result_json(result, thrust=ns.thrust, rocket=ns.rocket, max_points=ns.max_points), sys.stdout
-        )
+        doc = result_json(result, thrust=ns.thrust, rocket=ns.rocket, max_points=ns.max_points)
+        if dmg is not None:
+            doc['damaged'] = dmg
+        json.dump(doc, sys.stdout)
         sys.stdout.write('\n')
-        return 0
+        return status
     s = result.summary.contract()
     print(f'thrust {ns.thrust}   elevation {ns.elevation:g} deg   rocket {ns.rocket}')
     sm = result.summary
@@ -144,7 +190,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if k == 'misalignment_sign_convention':
             continue
         print(f'  {k:<30} {v:.6g}' if isinstance(v, float) else f'  {k:<30} {v}')
-    return 0
+    for line in damage_lines(result, curve.damage):
+        print(line)
+    return status
 
 
 _COMPARE_ROWS = (

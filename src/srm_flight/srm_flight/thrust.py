@@ -36,11 +36,13 @@ that ends with the thrust still above 10 % of the peak is warned (no burnout).
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -49,12 +51,43 @@ from srm_flight.errors import ThrustDataError, ThrustDataWarning
 __all__ = [
     'Nozzle',
     'ThrustCurve',
+    'ThrustDamage',
     'ThrustTable',
     'condition_thrust',
     'load_thrust',
     'nozzle_from_motor',
     'synthetic_thrust',
 ]
+
+
+@dataclass(frozen=True, slots=True)
+class ThrustDamage:
+    """Damaged bag data skipped in a thrust record (``load_thrust(..., damaged=[])``, ``srm fly
+    --skip-damaged``).
+
+    A damaged chunk of the bag is a hole in the thrust (or pressure) channel. A hole inside
+    the record is bridged linearly, whatever its length; a hole at either end shortens the
+    record. The flight is *complete* only when no hole falls inside the burn (ignition to
+    burnout, with 50 ms margin) and the record is not cut while the motor still burns:
+    then the bridged samples carry no thrust and the trajectory is unaffected.
+
+    Attributes
+    ----------
+    spans : tuple of str
+        Each damaged span as ``srm verify`` describes it (record time s, bytes, reason).
+    in_burn : bool
+        A hole falls inside the burn or cuts it: the impulse there is interpolated (or
+        missing) and the flight is INCOMPLETE.
+    bridged_s : float
+        Time of the burn bridged linearly across damaged data, s.
+    bridged_impulse : float
+        Impulse over the bridged samples, N s (of the curve's total impulse).
+    """
+
+    spans: tuple[str, ...]
+    in_burn: bool
+    bridged_s: float
+    bridged_impulse: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,6 +117,7 @@ class ThrustCurve:
     burnout_time: float
     mdot: np.ndarray | None = None
     note: str = ''
+    damage: ThrustDamage | None = None
 
     @property
     def total_impulse(self) -> float:
@@ -400,21 +434,81 @@ def _read_eng(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return t, F
 
 
-def _read_bag(
-    path: Path, *, rate: float, max_gap: float, motor: str | None, name: str, ignition_fraction: float
-) -> ThrustCurve:
-    from srm_stand.bag_io import read_channels, read_firing_info
+def _damage_mask(ch: Any, spans: Sequence[Any]) -> np.ndarray:
+    """Samples of ``ch`` inside the NaN gaps that damaged chunks left (a gap within 50 ms of a
+    damaged span's record-time bounds; other gaps are the recording's own)."""
+    mask = np.zeros(len(ch.samples), dtype=bool)
+    tol = 50_000_000
+    for index, missing in ch.gaps:
+        a = ch.t0_ns + round((index - ch.first_index) * 1e9 / ch.sample_rate)
+        b = a + round(missing * 1e9 / ch.sample_rate)
+        for sp in spans:
+            lo = -math.inf if sp.start_ns is None else sp.start_ns - tol
+            hi = math.inf if sp.end_ns is None else sp.end_ns + tol
+            if a <= hi and b >= lo:
+                k = index - ch.first_index
+                mask[k:k + missing] = True
+                break
+    return mask
 
-    channels = read_channels(path)
+
+def _bridge_damage(ch: Any, spans: Sequence[Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Samples with the damaged gaps bridged linearly (any length), and their mask."""
+    x = np.asarray(ch.samples, float)
+    mask = _damage_mask(ch, spans)
+    if mask.any():
+        good = ~mask & np.isfinite(x)
+        if not good.any():
+            raise ThrustDataError(f'{ch.sensor_id!r}: every sample is damaged')
+        idx = np.arange(len(x))
+        x = x.copy()
+        x[mask] = np.interp(idx[mask], idx[good], x[good])
+    return x, mask
+
+
+def _assess_damage(ch: Any, spans: Sequence[Any], mask: np.ndarray, F: np.ndarray, *, k: int,
+                   ignition_fraction: float, origin_ns: int | None) -> ThrustDamage:
+    """Whether the skipped damaged data falls inside the burn (see :class:`ThrustDamage`)."""
+    dt = k / ch.sample_rate
+    lost = _block_mean(mask.astype(float), k) > 0
+    peak = float(np.nanmax(F)) if len(F) else 0.0
+    above = np.flatnonzero(ignition_fraction * peak <= F) if peak > 0 else np.array([], int)
+    in_burn, bridged = False, np.zeros(len(F), dtype=bool)
+    if len(above):
+        burn = np.zeros(len(F), dtype=bool)
+        m = max(1, round(0.05 / dt))
+        burn[max(0, above[0] - m):above[-1] + m + 1] = True
+        bridged = lost & burn
+        in_burn = bool(bridged.any())
+        t_start = ch.t0_ns
+        t_end = ch.t0_ns + round(len(ch.samples) * 1e9 / ch.sample_rate)
+        for sp in spans:   # a hole at either end of the record while the motor burns there
+            if sp.start_ns is None or sp.start_ns >= t_end - 50_000_000:
+                in_burn |= bool(F[-1] >= ignition_fraction * peak)
+            if sp.end_ns is None or sp.end_ns <= t_start + 50_000_000:
+                in_burn |= bool(F[0] >= ignition_fraction * peak)
+    return ThrustDamage(spans=tuple(sp.describe(origin_ns) for sp in spans), in_burn=in_burn,
+                        bridged_s=float(bridged.sum() * dt), bridged_impulse=float(F[bridged].sum() * dt))
+
+
+def _read_bag(
+    path: Path, *, rate: float, max_gap: float, motor: str | None, name: str, ignition_fraction: float,
+    damaged: list[Any] | None = None,
+) -> ThrustCurve:
+    from srm_stand.bag_io import bag_origin_ns, read_channels, read_firing_info
+
+    channels = read_channels(path, damaged=damaged)
     force = [c for c in channels.values() if c.quantity == 'force']
     pressure = [c for c in channels.values() if c.quantity == 'pressure']
+    spans = list(damaged or ())
     if force:
         ch = channels['thrust'] if 'thrust' in channels else force[0]
         k = max(1, round(ch.sample_rate / rate))
-        F = _bridge_nan(ch.samples, 1.0 / ch.sample_rate, max_gap, f'{name} channel {ch.sensor_id!r}')
+        x, mask = _bridge_damage(ch, spans)
+        F = _bridge_nan(x, 1.0 / ch.sample_rate, max_gap, f'{name} channel {ch.sensor_id!r}')
         Fb = _block_mean(F, k)
         t = (np.arange(len(Fb)) + 0.5) * k / ch.sample_rate
-        return condition_thrust(
+        curve = condition_thrust(
             t,
             Fb,
             name=name,
@@ -422,19 +516,23 @@ def _read_bag(
             max_gap=max_gap,
             note=f'load cell {ch.sensor_id!r}, {k}-sample block mean',
         )
+        if damaged is None:
+            return curve
+        damage = _assess_damage(ch, spans, mask, Fb, k=k, ignition_fraction=ignition_fraction,
+                                origin_ns=bag_origin_ns(path))
+        return dataclasses.replace(curve, damage=damage)
     if not pressure:
         raise ThrustDataError(f'{name}: bag has neither a force nor a pressure channel')
     ch = channels['p_head'] if 'p_head' in channels else pressure[0]
     if motor is None:
-        info = read_firing_info(path)
+        info = read_firing_info(path, skip_damaged=damaged is not None)
         motor = info.motor if info is not None and info.motor else 'sprm01'
     noz = nozzle_from_motor(motor)
     k = max(1, round(ch.sample_rate / rate))
-    p = _block_mean(
-        _bridge_nan(ch.samples, 1.0 / ch.sample_rate, max_gap, f'{name} channel {ch.sensor_id!r}'), k
-    )
+    x, mask = _bridge_damage(ch, spans)
+    p = _block_mean(_bridge_nan(x, 1.0 / ch.sample_rate, max_gap, f'{name} channel {ch.sensor_id!r}'), k)
     t = (np.arange(len(p)) + 0.5) * k / ch.sample_rate
-    return condition_thrust(
+    curve = condition_thrust(
         t,
         noz.thrust(p),
         name=name,
@@ -443,6 +541,11 @@ def _read_bag(
         mdot=noz.mass_flow(p),
         note=f'C_F p A_t from {ch.sensor_id!r} ({noz.source}), mdot = p A_t / c*',
     )
+    if damaged is None:
+        return curve
+    damage = _assess_damage(ch, spans, mask, noz.thrust(p), k=k, ignition_fraction=ignition_fraction,
+                            origin_ns=bag_origin_ns(path))
+    return dataclasses.replace(curve, damage=damage)
 
 
 def load_thrust(
@@ -452,6 +555,7 @@ def load_thrust(
     max_gap: float = 0.05,
     ignition_fraction: float = 0.02,
     motor: str | None = None,
+    damaged: list[Any] | None = None,
 ) -> ThrustCurve:
     """Load a thrust source: canonical bag directory, ``.csv`` or RASP ``.eng`` file.
 
@@ -467,6 +571,12 @@ def load_thrust(
         Ignition/burnout threshold, fraction of the peak thrust.
     motor : str, optional
         Motor data file for thrust from pressure (default: the bag's /stand/firing motor).
+    damaged : list, optional
+        Bags only. None (default): damaged bag data raises ThrustDataError (one line naming
+        the span, pointing at ``srm verify`` / ``srm record --recover``). A list
+        (``--skip-damaged``): damaged chunks are skipped, their
+        ``srm_stand.integrity.DamagedSpan`` appended, the holes bridged linearly and
+        assessed in :attr:`ThrustCurve.damage` (:class:`ThrustDamage`).
 
     Raises
     ------
@@ -480,7 +590,8 @@ def load_thrust(
 
         try:
             return _read_bag(
-                path, rate=rate, max_gap=max_gap, motor=motor, name=name, ignition_fraction=ignition_fraction
+                path, rate=rate, max_gap=max_gap, motor=motor, name=name, ignition_fraction=ignition_fraction,
+                damaged=damaged,
             )
         except BagError as exc:
             raise ThrustDataError(str(exc)) from None

@@ -18,9 +18,11 @@ standard Jazzy types plus ``srm_interfaces``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import heapq
 import importlib
+import math
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,6 +44,7 @@ __all__ = [
     'FiringInfo',
     'bag_origin_ns',
     'block_to_msg',
+    'conn_typestore',
     'decode_checked',
     'info_main',
     'interface_definitions',
@@ -53,6 +56,8 @@ __all__ = [
     'open_reader',
     'read_channels',
     'read_firing_info',
+    'recorded_typestore',
+    'schema_typestore',
     'split_blocks',
     'typestore',
     'write_canonical_bag',
@@ -225,6 +230,21 @@ def split_blocks(channel: Channel, block_size: int) -> Iterator[Block]:
             samples=channel.samples[start:start + block_size])
 
 
+def _segments(channel: Channel) -> Iterator[Channel]:
+    """The contiguous pieces of a channel between its :attr:`Channel.gaps`: a gap is written as
+    a jump in ``first_index`` (as it was recorded), not as blocks of NaN."""
+    period_ns = 1e9 / channel.sample_rate
+    start = 0
+    for index, missing in [*sorted(channel.gaps), (channel.first_index + len(channel.samples), 0)]:
+        stop = index - channel.first_index
+        if stop > start:
+            yield Channel(sensor_id=channel.sensor_id, frame_id=channel.frame_id, quantity=channel.quantity,
+                          unit=channel.unit, sample_rate=channel.sample_rate,
+                          t0_ns=channel.t0_ns + round(start * period_ns), samples=channel.samples[start:stop],
+                          first_index=channel.first_index + start)
+        start = max(start, stop + missing)
+
+
 def _topic_for(channel: Channel) -> str:
     return THRUST_BLOCK_TOPIC if channel.quantity == 'force' else PRESSURE_BLOCK_TOPIC
 
@@ -273,8 +293,9 @@ def write_canonical_bag(path: str | Path, channels: Sequence[Channel], *,
     events: list[tuple[int, int, str, Block]] = []
     for order, channel in enumerate(channels):
         size = max(1, round(block_duration * channel.sample_rate))
-        events.extend((b.available_ns, order, _topic_for(channel), b)
-                      for b in split_blocks(channel, size))
+        for piece in _segments(channel):
+            events.extend((b.available_ns, order, _topic_for(channel), b)
+                          for b in split_blocks(piece, size))
     events.sort(key=lambda e: (e[0], e[1]))
     topics = sorted({_topic_for(c) for c in channels})
     t_first = min(c.t0_ns for c in channels)
@@ -449,15 +470,67 @@ def _sqlite_checked(messages: Iterator[Any], bag: Any, storage: Any) -> Iterator
                               spans=(span,)) from None
 
 
-def decode_checked(raw: bytes, msgtype: str, *, bag: Any, topic: str, log_ns: int,
-                   origin_ns: int | None = None) -> Any:
-    """``typestore().deserialize_cdr`` that turns undecodable bytes into a DamagedBagError.
+def _recorded_schema(conn: Any) -> str:
+    """The ``ros2msg`` definition a bag recorded for a connection ('' when it has none)."""
+    msgdef = getattr(conn, 'msgdef', None)
+    data = getattr(msgdef, 'data', '') or ''
+    fmt = getattr(getattr(msgdef, 'format', None), 'name', 'MSG')
+    return data if isinstance(data, str) and fmt == 'MSG' else ''
 
-    Only reachable for bags without chunk CRCs (foreign or old bags): a CRC-checked chunk
-    holds exactly the bytes that were written.
+
+def schema_typestore(msgtype: str, schema: str = '') -> Typestore:
+    """The typestore that decodes ``msgtype`` as a bag recorded it.
+
+    ``schema`` is the bag's own ``ros2msg`` definition of the type (rosbag2's concatenated
+    form, nested types after ``MSG:`` lines). When it is empty or equal to this install's
+    definition the result is :func:`typestore`; otherwise a Jazzy typestore with the bag's
+    definitions (:func:`recorded_typestore`), so a run recorded before a field was appended
+    to one of our messages decodes with the layout it was written in (its newer fields are
+    simply absent). A schema that does not parse falls back to :func:`typestore`.
     """
+    return recorded_typestore(msgtype, schema) or typestore()
+
+
+@functools.cache
+def recorded_typestore(msgtype: str, schema: str) -> Typestore | None:
+    """A typestore built from a bag's own definition of ``msgtype``; None when ``schema`` is
+    empty, equal to this install's definition, or does not parse."""
+    name = normalize_type(msgtype)
+    if not schema:
+        return None
+    from srm_stand.recorder import _split_definition, message_definition
+
+    with contextlib.suppress(Exception):  # a type this install does not know: the bag's schema rules
+        if message_definition(name) == schema:
+            return None
     try:
-        return typestore().deserialize_cdr(raw, msgtype)
+        types: dict[str, Any] = {}
+        for n, text in _split_definition(name, schema):
+            types.update(get_types_from_msg(text, n))
+        store = get_typestore(Stores.ROS2_JAZZY)
+        store.register(types)   # the bag's definitions win over built-in ones of the same name
+    except Exception:  # rosbags raises its own parse/registration errors
+        return None
+    return store if name in store.types else None
+
+
+def conn_typestore(conn: Any) -> Typestore:
+    """:func:`schema_typestore` for a rosbags connection (its recorded schema)."""
+    return schema_typestore(normalize_type(conn.msgtype), _recorded_schema(conn))
+
+
+def decode_checked(raw: bytes, msgtype: str, *, bag: Any, topic: str, log_ns: int,
+                   origin_ns: int | None = None, conn: Any = None) -> Any:
+    """``deserialize_cdr`` that turns undecodable bytes into a DamagedBagError.
+
+    With ``conn`` the message is decoded with the schema the bag recorded for that
+    connection (:func:`conn_typestore`), else with this install's definitions.
+    Undecodable bytes are only reachable for bags without chunk CRCs (foreign or old
+    bags): a CRC-checked chunk holds exactly the bytes that were written.
+    """
+    store = typestore() if conn is None else conn_typestore(conn)
+    try:
+        return store.deserialize_cdr(raw, msgtype)
     except Exception as exc:  # rosbags raises SerdeError, struct.error, OverflowError, ...
         from srm_stand.integrity import span_text
 
@@ -475,7 +548,7 @@ def _iter_block_msgs(reader: Any, topics: Iterable[str], on_damage: Callable[[An
     for conn, log_ns, raw in iter_raw(reader, topics, on_damage=on_damage):
         if normalize_type(conn.msgtype) == SAMPLE_BLOCK_TYPE:
             msg = decode_checked(raw, SAMPLE_BLOCK_TYPE, bag=bag, topic=conn.topic, log_ns=log_ns,
-                                 origin_ns=origin)
+                                 origin_ns=origin, conn=conn)
             yield conn.topic, log_ns, msg_to_block(msg)
 
 
@@ -588,10 +661,11 @@ def read_firing_info(path: str | Path, *, skip_damaged: bool = False) -> FiringI
             if normalize_type(conn.msgtype) != FIRING_INFO_TYPE:
                 continue
             m = decode_checked(raw, FIRING_INFO_TYPE, bag=path, topic=conn.topic, log_ns=log_ns,
-                               origin_ns=getattr(reader, 'start_time', None))
+                               origin_ns=getattr(reader, 'start_time', None), conn=conn)
             return FiringInfo(motor=m.motor, propellant=m.propellant,
-                              grain_temperature=float(m.grain_temperature), scenario=m.scenario,
-                              description=m.description, definition_yaml=m.definition_yaml)
+                              grain_temperature=float(getattr(m, 'grain_temperature', math.nan)),
+                              scenario=getattr(m, 'scenario', ''), description=getattr(m, 'description', ''),
+                              definition_yaml=getattr(m, 'definition_yaml', ''))
     finally:
         reader.close()
     return None

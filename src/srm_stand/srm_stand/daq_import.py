@@ -13,11 +13,13 @@ write) on stderr; ``--quiet``, or stderr not being a terminal, silences it.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import shutil
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from srm_stand.bag_io import Channel, FiringInfo, write_canonical_bag
 from srm_stand.errors import BagError, DaqImportError
@@ -49,10 +51,18 @@ def detect_format(source: Path) -> str:
 def import_source(source: str | Path, output: str | Path, options: ImportOptions | None = None, *,
                   fmt: str = 'auto', firing: FiringInfo | None = None, storage: str = 'mcap',
                   compress: bool = False, block_duration: float = 0.01,
-                  progress: Callable[[str], None] | None = None) -> Path:
+                  progress: Callable[[str], None] | None = None,
+                  damaged: list[Any] | None = None) -> Path:
     """Convert ``source`` into the canonical bag ``output``; returns ``output``.
 
     ``progress`` is called with the name of each step as it starts (``IMPORT_STEPS`` of them).
+
+    ``damaged`` (bag sources): None, a damaged source raises DaqImportError naming the
+    damaged span and pointing at ``srm verify`` / ``srm record --recover``; a list
+    (``--skip-damaged``), damaged chunks are skipped and their spans appended: the missing
+    samples are a gap in the output (a jump in ``first_index``, as a recorded gap), and the
+    spans are noted in its ``/stand/firing`` description, so the imported bag keeps saying
+    what its source lost.
 
     Raises
     ------
@@ -87,12 +97,19 @@ def import_source(source: str | Path, output: str | Path, options: ImportOptions
     elif fmt in ('rosbag2', 'rosbag1'):
         from srm_stand.importers.bags import read_bag
 
-        channels, found_firing = read_bag(source, options)
+        channels, found_firing = read_bag(source, options, damaged=damaged)
     else:
         raise DaqImportError(f'{source}: unknown format {fmt!r} (one of {", ".join(FORMATS[1:])})')
     step('check')
     _check_ids(source, channels)
     info = firing or found_firing or FiringInfo(description=f'imported from {source.name}')
+    if damaged:
+        from srm_stand.bag_io import bag_origin_ns
+
+        origin = bag_origin_ns(source)
+        lost = '; '.join(s.describe(origin) for s in damaged)
+        info = dataclasses.replace(info, description=(
+            f'{info.description} [source {source.name} damaged, skipped as gaps: {lost}]').strip())
     step(f'write {storage}')
     # The bag is written as TMP/NAME (so its storage file is NAME.mcap, as the finished bag's)
     # inside a hidden TMP = .NAME.importing-PID beside the target, then renamed.
@@ -186,6 +203,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
     parser.add_argument('--compress', action='store_true', help='zstd chunk compression (MCAP)')
     parser.add_argument('--block-duration', type=float, default=0.01, help='block length, s')
+    parser.add_argument('--skip-damaged', action='store_true',
+                        help='import around damaged chunks of a bag source (each a gap in the output)')
     parser.add_argument('-q', '--quiet', action='store_true', help='no progress bar')
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     options = ImportOptions(
@@ -213,10 +232,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 bar.update(1)
             bar.set_postfix_str(name)
 
+    damaged: list[Any] | None = [] if args.skip_damaged else None
     try:
         out = import_source(args.source, args.output, options, fmt=args.format, firing=firing,
                             storage=args.storage, compress=args.compress, block_duration=args.block_duration,
-                            progress=progress)
+                            progress=progress, damaged=damaged)
     except DaqImportError as exc:
         if bar is not None:
             bar.close()
@@ -227,6 +247,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         bar.close()
     for note in dict.fromkeys(options.notes):
         print(f'note: {note}')
+    if damaged:
+        from srm_stand.bag_io import bag_origin_ns
+
+        origin = bag_origin_ns(args.source)
+        for span in damaged:
+            print(f'DAMAGED, skipped (a gap in the output): {span.describe(origin)}')
     print(f'wrote {out}')
     return 0
 

@@ -542,23 +542,16 @@ class _Decoder:
         return None if func is None else func(data)
 
     def _make(self, msgtype: str, schema: bytes) -> Callable[[bytes], str | None] | None:
-        from srm_stand.bag_io import SAMPLE_BLOCK_TYPE, normalize_type, typestore
+        from srm_stand.bag_io import SAMPLE_BLOCK_TYPE, normalize_type, recorded_typestore, typestore
 
         name = normalize_type(msgtype) if msgtype else ''
-        if name == SAMPLE_BLOCK_TYPE and _schema_is_current(name, schema):
+        current = _schema_is_current(name, schema)
+        if name == SAMPLE_BLOCK_TYPE and current:
             return _check_sample_block
         store = typestore()
-        if schema and not _schema_is_current(name, schema):
-            try:
-                from rosbags.typesys import get_types_from_msg
-
-                from srm_stand.recorder import _split_definition
-
-                types: dict[str, Any] = {}
-                for n, text in _split_definition(name, schema.decode()):
-                    types.update(get_types_from_msg(text, n))
-                store = _fresh_store(types)
-            except Exception:
+        if not current:   # decoded against the file's own definition; unknown if it does not parse
+            store = recorded_typestore(name, schema.decode('utf-8', 'replace'))
+            if store is None:
                 return None
         if name not in store.types:
             return None
@@ -571,15 +564,6 @@ class _Decoder:
             return None
 
         return check
-
-
-def _fresh_store(types: dict[str, Any]) -> Any:
-    from rosbags.typesys import Stores, get_typestore
-
-    store = get_typestore(Stores.ROS2_JAZZY)
-    # the file's own definitions win over the built-in ones of the same name
-    store.register(types)
-    return store
 
 
 def _schema_is_current(name: str, schema: bytes) -> bool:

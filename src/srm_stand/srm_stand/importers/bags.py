@@ -42,9 +42,11 @@ _THRUST_TYPES = (SAMPLE_BLOCK_TYPE, WRENCH, FLOAT64)
 class _Source:
     """Uniform view of a ROS 1 or ROS 2 bag: connections, typestore, messages."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, damaged: list[Any] | None = None) -> None:
         self.path = path
         self.ros1 = path.is_file() and path.suffix == '.bag'
+        self.damaged = damaged          # None: damaged data raises; a list: skipped spans (--skip-damaged)
+        self.topic_damage: list[Any] = []   # the spans met while reading the current topic
         try:
             if self.ros1:
                 from rosbags.rosbag1 import Reader as Reader1
@@ -58,12 +60,11 @@ class _Source:
                     if conn.msgtype not in self.store.types and conn.msgdef.data:
                         extra.update(get_types_from_msg(conn.msgdef.data, conn.msgtype))
                 self.store.register(extra)
-            else:
-                from rosbags.rosbag2 import Reader as Reader2
-
-                self.reader = Reader2(path)
-                self.reader.open()
+            else:   # bag_io's opener: a cut file or a damaged summary (CRC) is named, with the fix
+                self.reader = bag_io.open_reader(path)
                 self.store = bag_io.typestore()
+        except BagError as exc:
+            raise DaqImportError(str(exc)) from None
         except Exception as exc:  # rosbags raises several unrelated types for bad bags
             from srm_stand.integrity import diagnose_unopenable
 
@@ -77,12 +78,21 @@ class _Source:
     def topics(self) -> dict[str, str]:
         return {c.topic: bag_io.normalize_type(c.msgtype) for c in self.reader.connections}
 
+    def _skipped(self, span: Any) -> None:
+        self.topic_damage.append(span)
+        known = {(s.file, s.offset) for s in self.damaged or ()}
+        if self.damaged is not None and (span.file, span.offset) not in known:
+            self.damaged.append(span)
+
     def messages(self, topic: str) -> Iterator[tuple[int, Any]]:
-        for conn, log_ns, raw in bag_io.iter_raw(self.reader, [topic]):
+        self.topic_damage = []
+        on_damage = None if self.damaged is None else self._skipped
+        for conn, log_ns, raw in bag_io.iter_raw(self.reader, [topic], on_damage=on_damage):
             if self.ros1:
                 yield log_ns, self.store.deserialize_ros1(raw, conn.msgtype)
-            else:  # old rosbag2 bags name types pkg/Type: the typestore knows pkg/msg/Type
-                yield log_ns, self.store.deserialize_cdr(raw, bag_io.normalize_type(conn.msgtype))
+            else:  # old rosbag2 bags name types pkg/Type; decoded with the schema the bag recorded
+                store = bag_io.conn_typestore(conn)
+                yield log_ns, store.deserialize_cdr(raw, bag_io.normalize_type(conn.msgtype))
 
     def close(self) -> None:
         self.reader.close()
@@ -144,9 +154,13 @@ def _per_sample(src: _Source, topic: str, msgtype: str, options: ImportOptions, 
     if not values:
         raise DaqImportError(f'{where}: no message')
     t_ns = np.array(times, dtype=np.int64)
-    rate = uniform_rate((t_ns - t_ns[0]) / 1e9, where=where, tolerance=options.time_tolerance,
-                        line_of=lambda i: i, what='message')
     x = np.array(values, dtype=np.float64)
+    holes = np.zeros(len(x), dtype=bool)
+    if src.topic_damage:   # --skip-damaged: the messages of the damaged chunks are a NaN gap
+        t_ns, x, holes, rate = _fill_damage(t_ns, x, src.topic_damage, where=where, options=options)
+    else:
+        rate = uniform_rate((t_ns - t_ns[0]) / 1e9, where=where, tolerance=options.time_tolerance,
+                            line_of=lambda i: i, what='message')
     if pressure:
         if msgtype == FLOAT64:
             if not options.unit:
@@ -158,7 +172,7 @@ def _per_sample(src: _Source, topic: str, msgtype: str, options: ImportOptions, 
                 raise DaqImportError(
                     f'{where}: FluidPressure is in Pa by definition, --unit says {options.unit}')
         x = x * pressure_factor(unit, where)
-        check_nan_runs(x, where=where, max_run=options.max_nan_run, what='message')
+        check_nan_runs(np.where(holes, 0.0, x), where=where, max_run=options.max_nan_run, what='message')
         if options.plausibility:
             check_plausible_pressure(x, unit=unit, where=where)
         check_plausible_rate(rate, where=where, how='message times', options=options)
@@ -167,7 +181,7 @@ def _per_sample(src: _Source, topic: str, msgtype: str, options: ImportOptions, 
         sid, quantity, si = options.sensor_id or sensor_id_for(topic, frame), 'pressure', 'Pa'
         return Channel(sensor_id=sid, frame_id=options.frame_id or frame, quantity=quantity, unit=si,
                        sample_rate=rate, t0_ns=round(options.t0 * 1e9) if options.t0 is not None
-                       else int(t_ns[0]), samples=x)
+                       else int(t_ns[0]), samples=x, gaps=_gaps(holes))
     else:
         unit = 'N'
         if msgtype == FLOAT64:
@@ -175,11 +189,52 @@ def _per_sample(src: _Source, topic: str, msgtype: str, options: ImportOptions, 
                 raise DaqImportError(f'{where}: std_msgs/Float64 carries no unit; give --thrust-unit')
             unit = options.thrust_unit
         x = x * force_factor(unit, where)
-        check_nan_runs(x, where=where, max_run=options.max_nan_run, what='message')
+        check_nan_runs(np.where(holes, 0.0, x), where=where, max_run=options.max_nan_run, what='message')
         sid, quantity, si = 'thrust', 'force', 'N'
     t0 = round(options.t0 * 1e9) if options.t0 is not None else int(t_ns[0])
     return Channel(sensor_id=sid, frame_id=options.frame_id, quantity=quantity, unit=si,
-                   sample_rate=rate, t0_ns=t0, samples=x)
+                   sample_rate=rate, t0_ns=t0, samples=x, gaps=_gaps(holes))
+
+
+def _gaps(holes: np.ndarray) -> list[tuple[int, int]]:
+    """``Channel.gaps`` ((index, missing) runs) of a hole mask."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], holes.view(np.int8), [0]))))
+    return [(int(a), int(b - a)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def _fill_damage(t_ns: np.ndarray, x: np.ndarray, spans: list[Any], *, where: str,
+                 options: ImportOptions) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Per-sample messages with damaged chunks skipped: the rate from the intact runs between
+    the holes (each must be uniform), the holes filled with NaN on that time base.
+
+    Returns ``(t_ns, x, holes, rate)`` on the complete, uniform time base.
+    """
+    dt = np.diff(t_ns)
+    cut = np.zeros(len(dt), dtype=bool)
+    for sp in spans:   # a step across a damaged span's record times is a hole, not a time-base fault
+        lo = -np.inf if sp.start_ns is None else sp.start_ns
+        hi = np.inf if sp.end_ns is None else sp.end_ns
+        cut |= (t_ns[1:] >= lo) & (t_ns[:-1] <= hi) & (dt > 1.5 * np.median(dt))
+    runs = np.split(np.arange(len(t_ns)), np.flatnonzero(cut) + 1)
+    periods = []
+    for run in runs:
+        if len(run) >= 2:
+            rate = uniform_rate((t_ns[run] - t_ns[run[0]]) / 1e9, where=where,
+                                tolerance=options.time_tolerance, line_of=lambda i, r=run: int(r[0]) + i,
+                                what='message')
+            periods.append((len(run), 1e9 / rate))
+    if not periods:
+        raise DaqImportError(f'{where}: too few intact messages around the damaged data to know the rate')
+    period = sum(n * p for n, p in periods) / sum(n for n, _ in periods)
+    pos = np.rint((t_ns - t_ns[0]) / period).astype(np.int64)
+    if np.any(np.diff(pos) <= 0):
+        raise DaqImportError(f'{where}: message times do not fit one time base around the damaged data')
+    full = np.full(int(pos[-1]) + 1, np.nan)
+    full[pos] = x
+    holes = np.ones(len(full), dtype=bool)
+    holes[pos] = False
+    t_full = t_ns[0] + np.rint(np.arange(len(full)) * period).astype(np.int64)
+    return t_full, full, holes, 1e9 / period
 
 
 def _blocks(src: _Source, topic: str, options: ImportOptions, *, pressure: bool) -> list[Channel]:
@@ -225,8 +280,14 @@ def _firing(src: _Source) -> FiringInfo | None:
     return None
 
 
-def read_bag(path: Path, options: ImportOptions) -> tuple[list[Channel], FiringInfo | None]:
+def read_bag(path: Path, options: ImportOptions, *,
+             damaged: list[Any] | None = None) -> tuple[list[Channel], FiringInfo | None]:
     """Channels (Pa, N) and the FiringInfo (if any) of a ROS 1 or ROS 2 bag.
+
+    ``damaged``: None, damaged data raises DaqImportError (the damaged span and the fix in
+    one line); a list (``--skip-damaged``), damaged chunks are skipped, their
+    ``srm_stand.integrity.DamagedSpan`` appended, and the missing samples become a gap
+    (:attr:`~srm_stand.bag_io.Channel.gaps`).
 
     Raises
     ------
@@ -234,7 +295,7 @@ def read_bag(path: Path, options: ImportOptions) -> tuple[list[Channel], FiringI
         The bag cannot be opened, has no (or an ambiguous) pressure topic, a Float64 topic
         without unit, non-uniform times, NaN runs or implausible values (topic named).
     """
-    src = _Source(path)
+    src = _Source(path, damaged)
     try:
         topic, msgtype = _pick_topic(src, options)
         channels = (_blocks(src, topic, options, pressure=True) if msgtype == SAMPLE_BLOCK_TYPE
