@@ -9,7 +9,7 @@ the issue's 10 minutes). Writes the ``daq`` section of docs/benchmarks.md.
    sample received, no gap, no lost frame) and the recorder's message count = blocks
    published. Block arrival to verdict: for each ``/analysis/status`` (received by a probe
    in this process) the block that completed its frame (the one holding sample
-   ``centre + L - 1``, ``L`` = the analysis' look-ahead, the smallest offset seen); latency =
+   ``centre + L - 1``, ``L`` = half the analysis window: the frame's last sample); latency =
    status receipt - the time the DAQ sent that block's last sample (the whole chain: socket,
    acquisition node, DDS, analysis), and separately - the time the acquisition node published
    it (its ``timing_file``). Memory: RSS of every node process every 5 s.
@@ -25,6 +25,7 @@ the issue's 10 minutes). Writes the ``daq`` section of docs/benchmarks.md.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import random
@@ -35,7 +36,9 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -104,20 +107,38 @@ class Graph:
             time.sleep(0.2)
         raise RuntimeError('graph did not start:\n' + self.path.read_text()[-3000:])
 
-    def rss(self) -> dict[str, float]:
+    def _nodes(self) -> dict[str, object]:
+        """Node name -> its psutil process (``node_boot MODULE`` children of the launcher)."""
         import psutil
 
         out = {}
         try:
             for child in psutil.Process(self.proc.pid).children(recursive=True):
                 cmd = child.cmdline()
-                module = next((c for c in cmd if c.endswith('_node') and '.' in c), '')  # node_boot MODULE
+                module = next((c for c in cmd if c.endswith('_node') and '.' in c), '')
                 for name in ('acquire_node', 'analysis_node', 'recorder_node'):
                     if module.endswith(name):
-                        out[name] = child.memory_info().rss / 1e6
+                        out[name] = child
         except psutil.Error:
             pass
         return out
+
+    def _per_node(self, get: Callable[[Any], float]) -> dict[str, float]:
+        import psutil
+
+        out = {}
+        for name, proc in self._nodes().items():
+            with contextlib.suppress(psutil.Error):
+                out[name] = get(proc)
+        return out
+
+    def rss(self) -> dict[str, float]:
+        """Resident memory of each node process, MB."""
+        return self._per_node(lambda proc: proc.memory_info().rss / 1e6)
+
+    def cpu(self) -> dict[str, float]:
+        """CPU time (user + system, all threads) of each node process so far, s."""
+        return self._per_node(lambda proc: sum(proc.cpu_times()[:2]))
 
     def stop(self) -> int:
         self.proc.send_signal(signal.SIGINT)
@@ -248,38 +269,45 @@ class Probe:
         rclpy.try_shutdown()
 
 
+def _lookahead(fs: float) -> int:
+    """Samples from a frame's centre to its last sample, inclusive (default analysis settings)."""
+    from srm_analysis.pipeline import AnalysisConfig
+
+    n = AnalysisConfig().for_rate(fs)[0].window_length
+    return n - n // 2
+
+
 def _latency(
     rows: list[tuple[str, int, int, int]], timing: dict[str, np.ndarray], t0_ns: int, fs: float, block_n: int
 ) -> dict[str, float]:
-    """Block-publication to verdict-receipt latencies, s (see the module docstring)."""
-    per: dict[str, list[tuple[int, int]]] = {}
+    """Block-arrival to verdict-receipt latencies, s (see the module docstring).
+
+    The frame of a status centred at sample ``c`` ends at sample ``c + L - 1`` (``L`` =
+    :func:`_lookahead`); the block holding that sample completed the frame, and the latency
+    is the status receipt minus the time the DAQ sent that block's last sample (and, second
+    column, minus the time the acquisition node published it).
+    """
+    look = _lookahead(fs)
+    lat, early = [], []
     for sensor, stamp, frame, recv in rows:
-        if frame >= 0 and f'{sensor}.index' in timing:
-            per.setdefault(sensor, []).append((round((stamp - t0_ns) * fs / 1e9), recv))
-    # look-ahead L: smallest (end of the newest block published before the status - frame centre)
-    offsets = []
-    for sensor, items in per.items():
+        if frame < 0 or f'{sensor}.index' not in timing:
+            continue
         idx, ns = timing[f'{sensor}.index'], timing[f'{sensor}.ns']
-        for centre, recv in items:
-            j = np.searchsorted(ns, recv) - 1
-            if j >= 0:
-                offsets.append(int(idx[j]) + block_n - centre)
-    look = int(np.min(offsets)) if offsets else 0
-    lat = []
-    for sensor, items in per.items():
-        idx, ns = timing[f'{sensor}.index'], timing[f'{sensor}.ns']
-        for centre, recv in items:
-            need = centre + look - 1
-            j = np.searchsorted(idx, need, side='right') - 1
-            if j >= 0:
-                due = t0_ns + (int(idx[j]) + block_n) * 1e9 / fs  # its last sample left the DAQ
-                lat.append(((recv - due) / 1e9, (recv - ns[j]) / 1e9))
+        centre = round((stamp - t0_ns) * fs / 1e9)
+        need = centre + look - 1
+        j = int(np.searchsorted(idx, need, side='right')) - 1
+        if j < 0 or need >= idx[j] + block_n:
+            continue  # not a block of this run (e.g. the final partial block)
+        due = t0_ns + (int(idx[j]) + block_n) * 1e9 / fs  # its last sample left the DAQ
+        lat.append(((recv - due) / 1e9, (recv - ns[j]) / 1e9))
+        early.append(recv < ns[j])  # a verdict before its block was published: attribution wrong
     if not lat:
         return {'n': 0}
     a = np.array(lat)
     return {
         'n': len(a),
         'lookahead_samples': look,
+        'before_publication': int(np.sum(early)),
         'p50_s': float(np.percentile(a[:, 0], 50)),
         'p99_s': float(np.percentile(a[:, 0], 99)),
         'max_s': float(a[:, 0].max()),
@@ -317,7 +345,9 @@ def graph_run(seconds: float, out: Path, block: float = 0.01, frame: float = 0.0
                 rss.append((time.monotonic() - t0, g.rss()))
 
         threading.Thread(target=sample, daemon=True).start()
+        cpu0 = g.cpu()
         sent = _send(f'tcp://127.0.0.1:{port}', n_ch, fs, seconds, frame=frame)
+        cpu1 = g.cpu()
         _wait_recorded(out / 'rec', sent['samples'] * n_ch // round(block * fs))
         time.sleep(3.0)
         stop.set()
@@ -354,6 +384,8 @@ def graph_run(seconds: float, out: Path, block: float = 0.01, frame: float = 0.0
         'recorded_blocks': _recorded_blocks(out / 'rec'),
         'latency': lat,
         'memory': mem,
+        # CPU time per second of stream, per node (1.0 = one core busy all along)
+        'cpu': {k: (cpu1[k] - cpu0[k]) / sent['wall_s'] for k in cpu1 if k in cpu0},
         'statuses': len(probe.rows) if probe else 0,
     }
 
@@ -450,6 +482,9 @@ def main() -> int:
     ap.add_argument('--udp-seconds', type=float, default=20.0)
     ap.add_argument('--skip', action='append', default=[], choices=('graph', 'ingest', 'udp'))
     ap.add_argument('--note', default='', help='a sentence about the machine load, put into the doc')
+    ap.add_argument(
+        '--no-doc', action='store_true', help='print the figures only (docs/benchmarks.md untouched)'
+    )
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix='daq-bench-'))
     lines = ['## Live acquisition (`bench/daq.py`, issue 12)', '', machine_line()]
@@ -502,12 +537,16 @@ def main() -> int:
             lines.append(
                 '| block arrival to verdict | no /analysis/status received | p99 < 20 ms (NOT measured) |'
             )
+        for name, share in sorted(r['cpu'].items()):
+            lines.append(f'| CPU time of {name} per second of stream | {share:.2f} s | |')
         for name, (first, last) in r['memory'].items():
             lines.append(f'| RSS {name}: 2nd quarter -> last quarter | {first:.0f} -> {last:.0f} MB | flat |')
         lines += [
             '',
-            f'Look-ahead of the analysis frames used for the latency attribution: '
-            f'{lat.get("lookahead_samples", 0)} samples. Launcher exit code {r["rc"]}.',
+            'Latency attribution: a status of the frame centred at sample c is the verdict of the block '
+            f'holding sample c + {lat.get("lookahead_samples", 0)} - 1 (the frame\'s last sample); '
+            f'statuses received before that block was published (would mean a wrong attribution): '
+            f'{lat.get("before_publication", 0)}. Launcher exit code {r["rc"]}.',
             '',
         ]
     if 'ingest' not in args.skip:
@@ -556,7 +595,8 @@ def main() -> int:
             '',
         ]
     (tmp / 'result.json').write_text(json.dumps(result, indent=1, default=str))
-    update_section('daq', '\n'.join(lines))
+    if not args.no_doc:
+        update_section('daq', '\n'.join(lines))
     print('\n'.join(lines))
     print(f'raw results: {tmp / "result.json"}')
     return 0

@@ -302,3 +302,81 @@ def test_complete_stream_is_complete(harness, tmp_path):
     data = json.loads(stats.read_text())
     assert data['problems'] == [] and data['results'] == {'blocks': sent, 'complete': True}
     assert data['published']['/analysis/status'] > 0
+
+
+def _offline_frames(blocks) -> dict[tuple[str, int], tuple[float, float, int]]:
+    """(sensor, frame) -> (time, amplitude ratio, level) of the offline Analyzer fed block by block."""
+    from srm_analysis.pipeline import Analyzer
+
+    a = Analyzer()
+    out = {}
+    for b in blocks:
+        for st in a.feed(b).statuses:
+            if st.frame_index >= 0:
+                out[(st.sensor_id, st.frame_index)] = (st.time, st.amplitude_ratio, st.level)
+    return out
+
+
+def test_burst_of_queued_blocks_of_several_sensors(harness, tmp_path):
+    """Live: blocks of 4 sensors published in one burst (the node finds them queued and takes
+    them in one callback, holding each sensor's samples until they complete its next frame) give
+    every frame of the offline analysis, with the same values, and are all counted as taken."""
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    chans = [channel(duration=1.0, seed=k, sensor_id=f'p_{k}', zones=((0.3, 0.8, 200.0 + 40 * k, 0.05),))
+             for k in range(4)]
+    bag = write_canonical_bag(tmp_path / 'four', chans)
+    blocks = list(iter_pressure_blocks(bag))
+    assert len({b.sensor_id for b in blocks}) == 4
+    expected = _offline_frames(blocks)
+    keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+    harness.pub_block = harness.node.create_publisher(harness.types[0], '/stand/pressure/block', keep_all)
+    stats = tmp_path / 'analysis.json'
+    node = start_node(MODULE, '-p', 'reference:=none', '-p', 'firing_wait:=0.0',
+                      '-p', f'graph_stats_file:={stats}', log_dir=tmp_path)
+    try:
+        harness.wait_matched()
+        harness.spin(0.5, until=lambda: harness.pub_block.get_subscription_count() > 0)
+        for b in blocks:  # no spinning in between: one burst
+            m = harness.types[0]()
+            m.header.stamp.sec, m.header.stamp.nanosec = divmod(int(b.stamp_ns), 1_000_000_000)
+            m.sensor_id, m.quantity, m.unit = b.sensor_id, b.quantity, b.unit
+            m.sample_rate, m.first_index = float(b.sample_rate), int(b.first_index)
+            m.samples = array.array('d', b.samples.tobytes())
+            harness.pub_block.publish(m)
+        harness.spin(20.0, until=lambda: sum(s.frame_index >= 0 for s in harness.statuses) >= len(expected))
+        _replay_finished(harness, len(blocks))
+        t_end = time.monotonic() + 20
+        while time.monotonic() < t_end and not (stats.exists() and json.loads(stats.read_text())['done']):
+            harness.spin(0.1)
+    finally:
+        assert node.stop() == 0, node.log_path.read_text()
+    got = {(s.sensor_id, s.frame_index): (s.time, s.amplitude_ratio, s.level)
+           for s in harness.statuses if s.frame_index >= 0}
+    assert len(expected) > 4 * 10 and got.keys() == expected.keys()
+    for key, (t, ratio, level) in expected.items():
+        assert got[key][0] == pytest.approx(t, abs=1e-12) and got[key][2] == level, key
+        assert got[key][1] == pytest.approx(ratio, rel=1e-9), key
+    data = json.loads(stats.read_text())
+    assert data['consumed']['/stand/pressure/block'] == len(blocks) and data['problems'] == []
+
+
+@pytest.mark.parametrize(('args', 'depth'), [(['hop_duration:=0.0256'], 1250), ([], 625),
+                                             (['output_depth:=77'], 77)])
+def test_per_hop_outputs_are_deep_enough_for_bursts(args, depth):
+    """A reliable keep-last writer overwrites what a busy subscriber has not acknowledged: the
+    per-hop topics keep 2 s of hops of 16 sensors by default (625 at the 51.2 ms hop), or
+    output_depth; events keep the topic's depth."""
+    from srm_analysis.analysis_node import AnalysisNode
+
+    ros_args = ['--ros-args', *[a for arg in args for a in ('-p', arg)]]
+    rclpy.init(args=ros_args)
+    try:
+        node = AnalysisNode()
+        got = {pub.topic_name: pub.qos_profile.depth for pub in
+               (node.pub_status, node.pub_spectrum, node.pub_mean, node.pub_response, node.pub_event)}
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
+    assert got == {'/analysis/status': depth, '/analysis/spectrum': depth, '/analysis/mean_pressure': depth,
+                   '/analysis/response': depth, '/analysis/events': 100}

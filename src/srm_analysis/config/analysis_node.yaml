@@ -95,3 +95,5 @@ analysis_node:
     idle_timeout: 1.0
     # blocks arriving before /stand/firing are held this long for it (analysed whole with the motor reference), s; 0 = analyse at once
     firing_wait: 0.5
+    # keep-last depth of the per-hop outputs (status, spectrum, mean pressure, response); 0 = 2 s of hops of 16 sensors
+    output_depth: 0

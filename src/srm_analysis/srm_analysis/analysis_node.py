@@ -23,6 +23,7 @@ import time
 from dataclasses import fields
 from typing import Any
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import SingleThreadedExecutor
@@ -50,6 +51,8 @@ from srm_stand.errors import DataFileError
 __all__ = ['PARAMETERS', 'AnalysisNode', 'main']
 
 _F = float('inf')
+#: default depth of the per-hop output topics: this long of hops of this many sensors
+_OUTPUT_SECONDS, _OUTPUT_SENSORS = 2.0, 16
 #: name -> (description, (min, max) or None); defaults from AnalysisConfig
 PARAMETERS: dict[str, tuple[str, tuple[float, float] | None]] = {
     'window_duration': ('STFT window, s (0.2048 s = 4.88 Hz bins at any sample rate)', (1e-3, 60.0)),
@@ -106,6 +109,13 @@ _EXTRA: dict[str, tuple[Any, str, tuple[float, float] | None]] = {
         'no block for this long after data = end of data (close events), s; 0 = never',
         (0.0, 3600.0),
     ),
+    'output_depth': (
+        0,
+        'keep-last depth of the per-hop outputs (status, spectrum, mean pressure, response); '
+        f'0 = {_OUTPUT_SECONDS:g} s of hops of {_OUTPUT_SENSORS} sensors (a reliable writer overwrites '
+        'what a busy subscriber, e.g. the recorder, has not acknowledged yet)',
+        (0, 1000000),
+    ),
     'firing_wait': (
         0.5,
         'blocks arriving before /stand/firing are held this long for it (analysed whole with '
@@ -114,6 +124,8 @@ _EXTRA: dict[str, tuple[Any, str, tuple[float, float] | None]] = {
     ),
 }
 _DIAG_LEVEL = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
+#: blocks taken from the queue per round, and rounds per executor callback
+_DRAIN_MAX, _DRAIN_ROUNDS = 256, 8
 
 
 def _stamp(msg_stamp: Any, ns: int) -> None:
@@ -149,21 +161,27 @@ class AnalysisNode(GraphNode):
             depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
         )
         t = topics
+        # per-hop outputs: one message per hop per sensor, published in bursts of all sensors
+        self.output_depth = int(p('output_depth').value) or max(
+            t.ANALYSIS_STATUS.depth,
+            math.ceil(_OUTPUT_SENSORS * _OUTPUT_SECONDS / max(self.config.hop_duration, 1e-4)),
+        )
+        depth = self.output_depth
         self.pub_spectrum = self.create_publisher(
-            Spectrum, t.ANALYSIS_SPECTRUM.name, qos_profile(t.ANALYSIS_SPECTRUM)
+            Spectrum, t.ANALYSIS_SPECTRUM.name, qos_profile(t.ANALYSIS_SPECTRUM, depth=depth)
         )
         self.pub_status = self.create_publisher(
-            InstabilityStatus, t.ANALYSIS_STATUS.name, qos_profile(t.ANALYSIS_STATUS)
+            InstabilityStatus, t.ANALYSIS_STATUS.name, qos_profile(t.ANALYSIS_STATUS, depth=depth)
         )
         self.pub_event = self.create_publisher(
             InstabilityEvent, t.ANALYSIS_EVENTS.name, qos_profile(t.ANALYSIS_EVENTS)
         )
         self.pub_mean = self.create_publisher(
-            FluidPressure, t.ANALYSIS_MEAN_PRESSURE.name, qos_profile(t.ANALYSIS_MEAN_PRESSURE)
+            FluidPressure, t.ANALYSIS_MEAN_PRESSURE.name, qos_profile(t.ANALYSIS_MEAN_PRESSURE, depth=depth)
         )
         self.pub_diag = self.create_publisher(DiagnosticArray, t.DIAGNOSTICS.name, qos_profile(t.DIAGNOSTICS))
         self.pub_response = self.create_publisher(
-            ResponsePrediction, t.ANALYSIS_RESPONSE.name, qos_profile(t.ANALYSIS_RESPONSE)
+            ResponsePrediction, t.ANALYSIS_RESPONSE.name, qos_profile(t.ANALYSIS_RESPONSE, depth=depth)
         )
         self.publish_response_enabled = bool(p('publish_response').value)
         self._warned: set[str] = set()
@@ -183,6 +201,9 @@ class AnalysisNode(GraphNode):
         self._open_data = False
         self._spectrum_count = 0
         self.events_published = 0
+        self._pending: dict[str, _Pending] = {}  # sensor -> samples waiting to complete a frame
+        self._rates: dict[str, float] = {}  # sensor -> sample rate of its last block
+        self._products: list[tuple[Status, InstabilityStatus]] = []  # published after the verdicts
         self.create_timer(1.0, self._on_timer)
         self.get_logger().info(
             f'analysis: window {self.config.window_seconds:g} s hop {self.config.hop_duration:g} s '
@@ -246,7 +267,9 @@ class AnalysisNode(GraphNode):
         )
         if same:
             return
-        if self.analyzer.sensors:
+        if self.analyzer.sensors or self._pending:
+            self._flush()
+            self._publish_products()
             self._publish_events(self.analyzer.reset())
         self.firing = msg
         self.analyzer = self._make_analyzer()
@@ -310,6 +333,39 @@ class AnalysisNode(GraphNode):
         self._next_index[sid] = max(first + len(msg.samples), expected or 0)
 
     def _on_block(self, msg: SampleBlock) -> None:
+        """One executor callback: this block and every block queued behind it (see the class
+        notes on latency), statuses first, then the secondary outputs."""
+        batch = [msg]
+        for rounds in range(_DRAIN_ROUNDS + 1):
+            for m in batch:
+                self._accept(m)
+            if rounds == _DRAIN_ROUNDS:
+                break  # the rest on the next callback: the secondary outputs are due
+            batch = self._take_queued()
+            if not batch:
+                break
+        self._publish_products()
+        # the level was flagged with the statuses above; the events closed by these blocks are
+        # refined (edges, rates: srm_analysis.envelope) and published now
+        self._publish_events(self.analyzer.refine_pending())
+        if self._expected_blocks is not None:
+            self._check_finished()
+
+    def _take_queued(self) -> list[SampleBlock]:
+        """The blocks already waiting in our subscription queue (no executor round trip)."""
+        sub, out = self._block_sub, []
+        for _ in range(_DRAIN_MAX):
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, False)
+            if taken is None:
+                break
+            out.append(taken[0])
+        if out:
+            self.count_consumed_message(sub.topic_name, len(out))
+        return out
+
+    def _accept(self, msg: SampleBlock) -> None:
+        """A received block: held for /stand/firing, or on to the analysis."""
         if self.firing is None and self.firing_wait > 0:
             if not self._held:
                 self._held_since = time.monotonic()
@@ -330,30 +386,64 @@ class AnalysisNode(GraphNode):
             self._analyse_block(m)
 
     def _analyse_block(self, msg: SampleBlock) -> None:
+        """Continuity check, then the block joins its sensor's pending samples; they are fed
+        to the analyzer as soon as they complete the sensor's next frame (or at once when the
+        block is not a plain continuation: first block, gap, new rate, invalid samples)."""
         for note in self._analyzer_notes:
             self.get_logger().warning(note)
         self._analyzer_notes = []
+        sid = msg.sensor_id
+        expected = self._next_index.get(sid)
         self._check_continuity(msg)
+        self._last_block = time.monotonic()
+        self._open_data = True
         try:
-            block = _MsgBlock(msg)
-            result = self.analyzer.feed(block)
-        except Exception as exc:
+            x = np.frombuffer(msg.samples, dtype=np.float64) if len(msg.samples) else np.empty(0)
+        except (TypeError, ValueError) as exc:
             self.get_logger().error(
                 f'{topics.STAND_PRESSURE_BLOCK.name}: message rejected ({type(exc).__name__}: {exc})'
             )
             return
-        self._last_block = time.monotonic()
-        self._open_data = True
-        for note in result.notices:
-            self.get_logger().warning(note)
-        for st in result.statuses:
-            self._publish_status(st)
-        self._publish_events(result.events)
-        # the level was flagged with the statuses above; the events closed by this block are
-        # refined (edges, rates: srm_analysis.envelope) and published now
-        self._publish_events(self.analyzer.refine_pending())
-        if self._expected_blocks is not None:
-            self._check_finished()
+        c = self.config
+        plain = (
+            expected == int(msg.first_index)
+            and float(msg.sample_rate) == self._rates.get(sid)
+            and x.size > 0
+            and x.min() >= c.valid_min  # NaN fails both comparisons
+            and x.max() <= c.valid_max
+        )
+        self._rates[sid] = float(msg.sample_rate)
+        if not plain:  # first block, gap, new rate, invalid samples: the analyzer says so now
+            self._flush(sid)
+            self._pending[sid] = _Pending(msg, x)
+            self._flush(sid)
+            return
+        pend = self._pending.get(sid)
+        if pend is None:
+            self._pending[sid] = pend = _Pending(msg, x)
+        else:
+            pend.add(x)
+        if pend.samples >= self.analyzer.samples_to_frame(sid):
+            self._flush(sid)
+
+    def _flush(self, sid: str | None = None) -> None:
+        """Feed the pending samples of ``sid`` (None: of every sensor); publish the statuses."""
+        for key in list(self._pending) if sid is None else [sid]:
+            pend = self._pending.pop(key, None)
+            if pend is None or not pend.parts:
+                continue
+            try:
+                result = self.analyzer.feed(pend.block())
+            except Exception as exc:
+                self.get_logger().error(
+                    f'{topics.STAND_PRESSURE_BLOCK.name}: message rejected ({type(exc).__name__}: {exc})'
+                )
+                continue
+            for note in result.notices:
+                self.get_logger().warning(note)
+            for st in result.statuses:
+                self._publish_status(st)
+            self._publish_events(result.events)
 
     def _on_timer(self) -> None:
         if self._held and time.monotonic() - self._held_since > self.firing_wait:
@@ -381,6 +471,8 @@ class AnalysisNode(GraphNode):
     def end_of_data(self, reason: str) -> None:
         """Close and publish open events (end of data / shutdown)."""
         self._release_held()
+        self._flush()
+        self._publish_products()
         self._publish_events(self.analyzer.finish(reason))
         self._open_data = False
 
@@ -409,6 +501,15 @@ class AnalysisNode(GraphNode):
         prev = self._last.get(st.sensor_id)
         self._last[st.sensor_id] = st
         if st.frame_index >= 0:
+            self._products.append((st, m))
+        if prev is None or prev.level != st.level or (prev.flags ^ st.flags) & 0b111:
+            self._publish_diagnostics()
+
+    def _publish_products(self) -> None:
+        """Mean pressure, spectrum and response of the statuses published so far: after the
+        verdicts of every block taken, so that no sensor's verdict waits for them."""
+        products, self._products = self._products, []
+        for st, m in products:
             fp = FluidPressure()
             fp.header.stamp = m.header.stamp
             fp.header.frame_id = st.sensor_id
@@ -420,8 +521,6 @@ class AnalysisNode(GraphNode):
                 if self._spectrum_count % self.spectrum_every == 0:
                     self._publish_spectrum(st, m)
             self.publish_response(st)
-        if prev is None or prev.level != st.level or (prev.flags ^ st.flags) & 0b111:
-            self._publish_diagnostics()
 
     def publish_response(self, status: Status) -> None:
         """Publish the QSHOD response predicted at this hop's operating point (issue 4).
@@ -551,19 +650,29 @@ class AnalysisNode(GraphNode):
             self.pub_diag.publish(arr)
 
 
-class _MsgBlock:
-    """Zero-copy view of an rclpy SampleBlock with the attributes the Analyzer reads."""
+class _Pending:
+    """Consecutive SampleBlocks of one sensor waiting to complete its next frame; :meth:`block`
+    is them as one block with the attributes the Analyzer reads (stamp of the first)."""
 
-    __slots__ = ('first_index', 'sample_rate', 'samples', 'sensor_id', 'stamp_ns')
+    __slots__ = ('first_index', 'parts', 'sample_rate', 'samples', 'sensor_id', 'stamp_ns')
 
-    def __init__(self, msg: SampleBlock) -> None:
-        import numpy as np
-
+    def __init__(self, msg: SampleBlock, x: np.ndarray) -> None:
         self.sensor_id = msg.sensor_id
         self.sample_rate = float(msg.sample_rate)
         self.first_index = int(msg.first_index)
         self.stamp_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-        self.samples = np.frombuffer(msg.samples, dtype=np.float64) if len(msg.samples) else np.empty(0)
+        self.parts: list[np.ndarray] = [x]
+        self.samples: Any = x.size  # count until block() joins the parts
+
+    def add(self, x: np.ndarray) -> None:
+        """Append the samples ``x`` of the next block (a continuation of the previous part)."""
+        self.parts.append(x)
+        self.samples += x.size
+
+    def block(self) -> _Pending:
+        """Self, with ``samples`` the joined parts (float64 array)."""
+        self.samples = self.parts[0] if len(self.parts) == 1 else np.concatenate(self.parts)
+        return self
 
 
 def main(args: list[str] | None = None) -> int:

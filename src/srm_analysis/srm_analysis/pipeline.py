@@ -1020,6 +1020,18 @@ class Analyzer:
         """Sensor ids seen so far."""
         return list(self._sensors)
 
+    def samples_to_frame(self, sensor_id: str) -> int:
+        """Samples ``sensor_id`` still needs before its next STFT frame completes.
+
+        0 for a sensor not seen or not configured yet (feed at once). The live node holds the
+        blocks that complete no frame and feeds them with the one that does: fewer, larger
+        feeds, the same statuses at the same time.
+        """
+        s = self._sensors.get(sensor_id)
+        if s is None or s.fs is None:
+            return 0
+        return max(0, s.buffer.nperseg - s.buffer.buffered)
+
     def feed(self, block: Any) -> FeedResult:
         """Analyse one block (``srm_stand.bag_io.Block`` or anything with its attributes). Never raises
         on bad data: problems come back as notices and flagged statuses."""
