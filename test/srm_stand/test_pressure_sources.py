@@ -11,6 +11,7 @@ import pytest
 from srm_stand.bag_io import Channel, typestore, write_canonical_bag
 from srm_stand.pressure_sources import (
     PressureSourceError,
+    check_pressure_unit,
     choose_pressure_topic,
     iter_pressure_blocks,
     read_pressure_channels,
@@ -165,22 +166,24 @@ def test_srm_report_reads_a_fluid_pressure_bag(ch, tmp_path):
     assert 'id="fig-timeline"' in page
 
 
-@pytest.mark.parametrize(('kind', 'unit_factor'), [('fluid', 1.0), ('a64', 1e3)])
-def test_replay_bag_plays_standard_pressure_as_sample_blocks(ch, tmp_path, kind, unit_factor):
+@pytest.mark.parametrize(('kind', 'unit', 'unit_factor'), [('fluid', 'Pa', 1.0), ('a64', 'Pa', 1e3),
+                                                      ('a64', 'kPa', 1.0)])
+def test_replay_bag_plays_standard_pressure_as_sample_blocks(ch, tmp_path, kind, unit, unit_factor):
     """srm play / srm run: the replay reads such a bag with SampleBlocks on /stand/pressure/block."""
     from srm_stand.bag_io import PRESSURE_BLOCK_TOPIC, SAMPLE_BLOCK_TYPE
     from srm_stand.replay import ReplayBag, decode_block
 
     short = Channel(ch.sensor_id, ch.frame_id, ch.quantity, ch.unit, FS, ch.t0_ns, ch.samples[:2000])
     bag = _write(tmp_path / kind, kind, short)
-    with ReplayBag(bag) as rb:
+    with ReplayBag(bag, pressure_unit=unit) as rb:
         assert rb.topics[PRESSURE_BLOCK_TOPIC].msgtype == SAMPLE_BLOCK_TYPE
         msgs = list(rb.messages())
         blocks = [decode_block(m.raw) for m in msgs if m.topic == PRESSURE_BLOCK_TOPIC]
         assert [m.log_ns for m in msgs] == sorted(m.log_ns for m in msgs)
         assert any(m.topic == '/chamber/pressure' for m in msgs)  # the recorded topic still plays
         got = np.concatenate([b.samples for b in blocks])
-        # a64 is kPa and carries no unit: read as Pa (the replay's default), so 1e-3 of the value
+        # a64 is kPa and carries no unit: read as Pa (the replay's default; 8 MPa as 8 kPa is still
+        # in the plausible range), 1e-3 of the value; with pressure_unit kPa, the value
         np.testing.assert_allclose(got * unit_factor, short.samples, rtol=1e-12)
         assert [b.first_index for b in blocks] == list(np.cumsum([0] + [b.samples.size for b in blocks[:-1]]))
         assert blocks[0].sample_rate == pytest.approx(FS)
@@ -190,3 +193,81 @@ def test_replay_bag_plays_standard_pressure_as_sample_blocks(ch, tmp_path, kind,
             if m.topic == PRESSURE_BLOCK_TOPIC
         ]
         assert later and later[0].first_index > 0  # a seek keeps the record's indices
+
+
+@pytest.mark.parametrize(
+    ('peak', 'unit', 'said', 'fits'),
+    [(8.1, 'pa', 'peak 8\\.1 Pa = 8\\.1 Pa', 'MPa'), (8e8, 'bar', 'peak 8000 bar = 8e\\+08 Pa', 'kPa')],
+)
+def test_pressure_unit_plausibility_messages(peak, unit, said, fits):
+    """The one-line refusal: topic, peak in the declared unit and in Pa, the range, the fitting unit."""
+    check_pressure_unit(8e6, unit='MPa', where='b: topic /p')  # plausible: no error
+    name = unit if unit != 'pa' else 'Pa'
+    with pytest.raises(
+        PressureSourceError,
+        match=rf'^b: topic /p: implausible pressure for --pressure-unit {name}: {said}, '
+        rf'outside 1e\+03\.\.6e\+07 Pa for a motor record; did you mean --pressure-unit {fits}\? '
+        r'\(or --no-plausibility\)$',
+    ):
+        check_pressure_unit(peak, unit=unit, where='b: topic /p')
+    with pytest.raises(PressureSourceError, match=r'6e\+07 Pa for a motor record \(or X\)$'):
+        check_pressure_unit(0.0, unit='Pa', where='b', flag='F', override='X')  # nothing fits: no hint
+
+
+def test_srm_analyze_refuses_values_implausible_for_the_pressure_unit(ch, tmp_path, capsys):
+    """A Float64 topic in MPa analysed as Pa (the default) or kPa data as bar: one line, exit 1."""
+    from srm_analysis.cli import analyze_bag, analyze_main
+
+    f64 = _write(tmp_path / 'f64', 'f64', ch)  # MPa values
+    assert analyze_main([str(f64), '-q']) == 1
+    err = capsys.readouterr().err
+    peak = np.abs(ch.samples).max() / 1e6
+    assert err == (
+        f'srm analyze: {f64}: topic /chamber/pressure: implausible pressure for --pressure-unit Pa: '
+        f'peak {peak:.6g} Pa = {peak:.6g} Pa, outside 1e+03..6e+07 Pa for a motor record; '
+        'did you mean --pressure-unit MPa? (or --no-plausibility)\n'
+    )
+    assert analyze_main([str(f64), '-q', '--pressure-unit', 'MPa']) == 0
+    assert 'read as MPa (--pressure-unit)' in capsys.readouterr().out
+    a64 = _write(tmp_path / 'a64', 'a64', ch)  # kPa values declared as bar: too high at ignition
+    with pytest.raises(
+        PressureSourceError,
+        match=r'topic /chamber/pressure: implausible pressure for --pressure-unit bar: peak .* bar = .* Pa, '
+        r'outside 1e\+03\.\.6e\+07 Pa for a motor record; did you mean --pressure-unit kPa\?',
+    ):
+        analyze_bag(a64, reference='none', unit='bar')
+    with pytest.raises(PressureSourceError, match=r"unknown --pressure-unit 'atm' \(use Pa, kPa, MPa, bar"):
+        analyze_bag(a64, reference='none', unit='atm')
+    # --no-plausibility: analysed as told (MPa numbers as Pa: no ignition, nothing analysable)
+    s = analyze_bag(f64, reference='none', plausibility=False)
+    assert s['sensors']['/chamber/pressure']['events'] == []
+    # FluidPressure is Pa by definition: another unit is refused, its values are not checked
+    fluid = _write(tmp_path / 'fluid', 'fluid', ch)
+    with pytest.raises(PressureSourceError, match=r'FluidPressure is in Pa by definition, --pressure-unit'):
+        analyze_bag(fluid, reference='none', unit='MPa')
+
+
+def test_srm_report_and_replay_take_the_pressure_unit(ch, tmp_path, capsys):
+    from srm_analysis.report import main as report_main
+    from srm_analysis.report import make_report
+    from srm_stand.errors import ReplayError
+    from srm_stand.replay import ReplayBag
+
+    f64 = _write(tmp_path / 'f64', 'f64', ch)
+    assert report_main([str(f64), '-q', '--no-flight', '-o', str(tmp_path / 'r1')]) == 1
+    assert 'implausible pressure for --pressure-unit Pa' in capsys.readouterr().err
+    page = make_report(f64, tmp_path / 'r2', offline_flight=False, pressure_unit='MPa').read_text()
+    assert 'id="fig-timeline"' in page
+    short = Channel(ch.sensor_id, ch.frame_id, ch.quantity, ch.unit, FS, ch.t0_ns, ch.samples[:2000])
+    a64 = _write(tmp_path / 'a64', 'a64', short)
+    with pytest.raises(
+        ReplayError,
+        match=r'topic /chamber/pressure: implausible pressure for pressure_unit bar: .*did you mean '
+        r'pressure_unit kPa\? \(or pressure_plausibility:=false; srm run: --pressure-unit, '
+        r'--no-plausibility\)$',
+    ):
+        ReplayBag(a64, pressure_unit='bar')
+    with pytest.raises(ReplayError, match=r"unknown pressure_unit 'atm'"):
+        ReplayBag(a64, pressure_unit='atm')
+    with ReplayBag(a64, pressure_unit='bar', pressure_plausibility=False) as rb:
+        assert rb._std is not None and rb._std.factor == 1e5

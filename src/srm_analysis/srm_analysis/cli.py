@@ -179,11 +179,15 @@ def analyze_bag(
     topic: str | None = None,
     sample_rate: float | None = None,
     unit: str = 'Pa',
+    plausibility: bool = True,
 ) -> dict[str, Any]:
     """Summary of the analysis of one bag (see :meth:`Analyzer.summary`), plus notes and firing.
 
     ``chunk``: merge contiguous valid blocks into pieces of up to this many seconds before
     analysis (None: 64 hops; 0: off). ``progress``: a tqdm bar over the blocks on stderr.
+    ``unit`` (``--pressure-unit``): of a numeric std_msgs pressure topic; ``plausibility``: refuse
+    such a topic whose values are implausible for it
+    (:func:`srm_stand.pressure_sources.check_pressure_unit`).
 
     Raises
     ------
@@ -234,7 +238,9 @@ def analyze_bag(
         if not src.canonical:
             source_text.append(f'{src.topic} [{src.msgtype}] ({src.reason}; sample rate from {how})')
             if src.msgtype != 'sensor_msgs/msg/FluidPressure':
-                notices.append(f'{src.topic}: {src.msgtype} carries no unit: read as {unit} (--unit)')
+                notices.append(
+                    f'{src.topic}: {src.msgtype} carries no unit: read as {unit} (--pressure-unit)'
+                )
 
     blocks = counted(
         iter_pressure_blocks(
@@ -244,6 +250,7 @@ def analyze_bag(
             topic=topic,
             sample_rate=sample_rate,
             unit=unit,
+            plausibility=plausibility,
             on_source=on_source,
         )
     )
@@ -567,7 +574,17 @@ def analyze_main(argv: Sequence[str] | None = None) -> int:
         help='Hz, for standard-message topics (default: from stamps)',
     )
     parser.add_argument(
-        '--unit', default='Pa', help='unit of std_msgs Float64/MultiArray pressure (Pa, kPa, MPa, bar, psi)'
+        '--pressure-unit',
+        '--unit',
+        dest='unit',
+        default='Pa',
+        help='unit of a std_msgs Float64/Float32MultiArray/Float64MultiArray pressure topic: Pa (default), '
+        'kPa, MPa, bar, psi (FluidPressure is Pa)',
+    )
+    parser.add_argument(
+        '--no-plausibility',
+        action='store_true',
+        help='analyse such a topic even if its peak is implausible for the unit (outside 1 kPa..60 MPa)',
     )
     parser.add_argument(
         '--chunk',
@@ -614,6 +631,7 @@ def analyze_main(argv: Sequence[str] | None = None) -> int:
             'topic': args.topic,
             'sample_rate': args.sample_rate,
             'unit': args.unit,
+            'plausibility': not args.no_plausibility,
             'skip_damaged': args.skip_damaged,
         }
         bags = expand_bags(args.bags)

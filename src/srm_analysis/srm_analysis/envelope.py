@@ -116,9 +116,11 @@ def _fit_slope(t: np.ndarray, y: np.ndarray, w: np.ndarray | None = None) -> tup
 
 
 @functools.lru_cache(maxsize=64)
-def _butter(order: int, lo: float, hi: float, fs: float) -> np.ndarray:
-    """Band-pass second-order sections (cached: the same bands recur event after event)."""
-    return scipy.signal.butter(order, [lo, hi], btype='bandpass', fs=fs, output='sos')
+def _butter(order: int, lo: float, hi: float, fs: float) -> tuple[np.ndarray, np.ndarray]:
+    """Band-pass second-order sections and their steady-state ``sosfilt_zi`` (cached: the
+    same bands recur event after event, and ``sosfilt_zi`` solves a linear system per section)."""
+    sos = scipy.signal.butter(order, [lo, hi], btype='bandpass', fs=fs, output='sos')
+    return sos, scipy.signal.sosfilt_zi(sos)
 
 
 def _boxcar(x: np.ndarray, n: int) -> np.ndarray:
@@ -168,6 +170,7 @@ def _decay_through_chain(
     fs: float,
     f0: float,
     sos: np.ndarray,
+    zi: np.ndarray,
     smooth: int,
     a_lim: float,
     t_knee: float,
@@ -186,7 +189,6 @@ def _decay_through_chain(
     carrier = np.cos(2 * math.pi * f0 * tt)
     sel = fit - i0
     target = np.log(r[fit])
-    zi = scipy.signal.sosfilt_zi(sos)
 
     def model(params: np.ndarray) -> np.ndarray:
         dl, tk = params
@@ -275,9 +277,9 @@ def analyse_event(
     else:
         gain = 1.0
     padlen = min(n - 1, int(3 * fs / max(lo, 1.0)))
-    sos = _butter(3, lo, hi, fs)
+    sos, zi = _butter(3, lo, hi, fs)
     xc = x - mean
-    y = _filtfilt(sos, scipy.signal.sosfilt_zi(sos), xc, padlen)
+    y = _filtfilt(sos, zi, xc, padlen)
     analytic = _hilbert_abs_phase(y) / gain
     amp = np.abs(analytic)
     half_period = max(1, round(0.5 * fs * period))
@@ -303,9 +305,9 @@ def analyse_event(
         pad = 3.0 / broadband[0]
         ja = max(0, int((t[dev[0]] - pad - t0_full) * fs_full))
         jb = min(x_full.size, int((t[dev[-1]] + pad - t0_full) * fs_full) + 1)
-        sos_b = _butter(4, float(broadband[0]), float(bb_hi), float(fs_full))
+        sos_b, zi_b = _butter(4, float(broadband[0]), float(bb_hi), float(fs_full))
         seg = x_full[ja:jb] - mean_full[ja:jb]
-        yb = scipy.signal.sosfiltfilt(sos_b, seg, padlen=min(seg.size - 1, int(3 * fs_full / broadband[0])))
+        yb = _filtfilt(sos_b, zi_b, seg, min(seg.size - 1, int(3 * fs_full / broadband[0])))
         tf = t0_full + np.arange(ja, jb) / fs_full
         keep = (tf >= t[dev[0]]) & (tf <= t[dev[-1]])
         span = slice(max(0, int(dev[0]) - 2), int(dev[-1]) + 3)
@@ -415,6 +417,7 @@ def analyse_event(
                 fs=fs,
                 f0=out.frequency if math.isfinite(out.frequency) else f0,
                 sos=sos,
+                zi=zi,
                 smooth=half_period,
                 a_lim=a_lim,
                 t_knee=float(t[i_last]),

@@ -9,6 +9,8 @@ replay_node:
     duration: 0.0            # s of record time to play; 0 = to the end
     loop: false
     start_paused: false
+    pressure_unit: Pa        # numeric (std_msgs) pressure topic played as SampleBlocks: Pa, kPa, MPa, bar, psi
+    pressure_plausibility: true  # refuse such a topic whose peak is outside 1 kPa..60 MPa in that unit
     # topics: ['/stand/pressure/block']      # bag topics to play (unset = all)
     # exclude_topics: ['/rosout']
     # remap: ['/old/topic:=/new/topic']      # bag topic renames (also: --ros-args -r from:=to)

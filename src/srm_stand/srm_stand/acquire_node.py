@@ -418,10 +418,15 @@ class AcquireNode(GraphNode):
         timeout = float(self.params['graph_timeout'])
         t0 = time.monotonic()
         self.get_logger().info(f'start-up barrier: waiting for {", ".join(nodes)} and every matched endpoint')
+        next_probe = 0.0
         while not self.stop_requested:
+            if time.monotonic() >= next_probe:  # data-path probes (graph_check), every 20 ms
+                self.send_probe()
+                next_probe = time.monotonic() + 0.02
             reports = dict(self._reports)
             reports[self.get_name()] = self.readiness()
-            missing = barrier_missing(reports, nodes, recorder=self.params['graph_recorder'], extra=extra)
+            missing = barrier_missing(reports, nodes, recorder=self.params['graph_recorder'], extra=extra,
+                                      prober=self.get_name())
             if not missing:
                 self.get_logger().info(f'start-up barrier passed in {time.monotonic() - t0:.2f} s')
                 return True

@@ -310,6 +310,10 @@ def _build(args: argparse.Namespace, record: Path | None, notes: list[str],
             replay += ['-p', f'bag:={args.bag}']
         if args.rate is not None:
             replay += ['-p', f'rate:={float(args.rate)}']
+        if getattr(args, 'pressure_unit', None):
+            replay += ['-p', f'pressure_unit:={args.pressure_unit}']
+        if getattr(args, 'no_plausibility', False):
+            replay += ['-p', 'pressure_plausibility:=false']
         # Start-up barrier: play once every node is up and every subscription matched.
         waits = [ROS_NAMES[sp.name] for sp in specs if sp.name in ('recorder', *WORKERS)]
         if waits:
@@ -354,6 +358,11 @@ def _graph_options(p: argparse.ArgumentParser) -> None:
     p.add_argument('--rate', type=float, help='replay rate factor (1 live pace, 0 as fast as possible)')
     p.add_argument('--no-analysis', action='store_true', help='do not start the analysis node')
     p.add_argument('--no-flight', action='store_true', help='do not start the flight node')
+    p.add_argument('--pressure-unit', choices=('Pa', 'kPa', 'MPa', 'bar', 'psi'),
+                   help='unit of a numeric (std_msgs) pressure topic of the bag (default Pa; '
+                   'FluidPressure is Pa)')
+    p.add_argument('--no-plausibility', action='store_true',
+                   help='play such a topic even if its values are implausible for the unit')
     _foxglove_options(p)
     p.add_argument('--params-file', metavar='FILE', help='ROS params file given to every node '
                    '(sections /** or node names: replay_node, recorder, ...)')

@@ -19,7 +19,13 @@ analysed and played without ``srm import``.
   each other (a log-time jump of more than 1.5 blocks is a gap).
 * **Sensor id**: the topic name and the ``frame_id`` (``/chamber/pressure:head_end``; the
   topic alone without a frame id). Units: FluidPressure is Pa by definition; the others
-  carry no unit: ``unit`` (default Pa) converts them.
+  carry no unit: ``unit`` (``--pressure-unit``, default Pa) converts them.
+* **Plausibility** (numeric topics, whose unit is the user's word): the largest ``|p|`` in
+  Pa must lie in ``srm_stand.importers.common.PLAUSIBLE_PA`` (1 kPa .. 60 MPa, the range
+  ``srm import`` applies), else :class:`PressureSourceError` names the topic, the peak in the
+  declared unit and in Pa, the range, the unit that would fit and ``--pressure-unit`` (or
+  ``--no-plausibility``). Streaming: a block above the range stops the stream before it is
+  yielded; a record whose peak stays below it fails after its last block (before any result).
 
 This module never imports rclpy.
 """
@@ -35,6 +41,7 @@ import numpy as np
 
 from srm_stand import bag_io
 from srm_stand.errors import BagError
+from srm_stand.importers.common import PLAUSIBLE_PA, PRESSURE_UNITS, canonical_unit
 
 __all__ = [
     'FLOAT32_ARRAY',
@@ -45,6 +52,7 @@ __all__ = [
     'PressureSource',
     'PressureSourceError',
     'SampleBlockStream',
+    'check_pressure_unit',
     'choose_pressure_topic',
     'iter_pressure_blocks',
     'read_pressure_channels',
@@ -60,12 +68,37 @@ STD_PRESSURE_TYPES = (FLUID_PRESSURE, FLOAT64_ARRAY, FLOAT32_ARRAY, FLOAT64)
 _NUMERIC = (FLOAT64_ARRAY, FLOAT32_ARRAY, FLOAT64)
 #: messages read to estimate the sample rate before the first block is yielded
 RATE_MESSAGES = 2000
-#: Pa per unit (as srm import: NIST SP 811 psi)
-_UNITS = {'pa': 1.0, 'kpa': 1e3, 'mpa': 1e6, 'bar': 1e5, 'psi': 6894.757293168}
+#: Pa per unit, lower-case names (srm import's table: NIST SP 811 psi)
+_UNITS = {k.lower(): v for k, v in PRESSURE_UNITS.items()}
 
 
 class PressureSourceError(BagError):
-    """No usable pressure topic, an ambiguous one, or a rate that cannot be known."""
+    """No usable pressure topic, an ambiguous one, a rate that cannot be known, or values
+    implausible for the declared unit."""
+
+
+def check_pressure_unit(
+    peak_pa: float,
+    *,
+    unit: str,
+    where: str,
+    flag: str = '--pressure-unit',
+    override: str = '--no-plausibility',
+) -> None:
+    """Raise :class:`PressureSourceError` if ``peak_pa`` (largest ``|p|``, Pa) is implausible for
+    a motor record read in ``unit`` (see the module docstring). ``where`` names the topic;
+    ``flag`` and ``override`` are the option names of the command (``srm play``: parameters)."""
+    lo, hi = PLAUSIBLE_PA
+    if lo <= peak_pa <= hi:
+        return
+    name = canonical_unit(unit)
+    raw = peak_pa / PRESSURE_UNITS[name]
+    fits = [u for u, f in PRESSURE_UNITS.items() if 1e5 <= raw * f <= hi and u != name]
+    hint = f'; did you mean {flag} {fits[0]}?' if fits else ''
+    raise PressureSourceError(
+        f'{where}: implausible pressure for {flag} {name}: peak {raw:.6g} {name} = {peak_pa:.6g} Pa, '
+        f'outside {lo:.0e}..{hi:.0e} Pa for a motor record{hint} (or {override})'
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -156,11 +189,16 @@ def iter_pressure_blocks(
     on_count: Callable[[int], None] | None = None,
     on_source: Callable[[PressureSource, str], None] | None = None,
     damaged: list[Any] | None = None,
+    plausibility: bool = True,
+    flags: tuple[str, str] = ('--pressure-unit', '--no-plausibility'),
 ) -> Iterator[bag_io.Block]:
     """Pressure blocks of any bag, in log-time order (see the module docstring).
 
     ``on_source(source, how_the_rate_was_found)`` is called once before the first block.
     ``damaged``: as :func:`srm_stand.bag_io.iter_blocks` (canonical SampleBlocks only).
+    ``unit``: of numeric (std_msgs) topics, one of Pa, kPa, MPa, bar, psi; ``plausibility``:
+    check their values against it (:func:`check_pressure_unit`; ``flags``: the names of the
+    unit option and of its override in the messages).
 
     Raises
     ------
@@ -186,16 +224,19 @@ def iter_pressure_blocks(
     if src.msgtype != FLUID_PRESSURE:
         if unit.lower() not in _UNITS:
             raise PressureSourceError(
-                f'{path}: unknown pressure unit {unit!r} (use Pa, kPa, MPa, bar or psi)'
+                f'{path}: unknown --pressure-unit {unit!r} (use Pa, kPa, MPa, bar or psi)'
             )
         factor = _UNITS[unit.lower()]
     elif unit.lower() != 'pa':
         raise PressureSourceError(
-            f'{path}: topic {src.topic}: FluidPressure is in Pa by definition, unit says {unit}'
+            f'{path}: topic {src.topic}: FluidPressure is in Pa by definition, --pressure-unit says {unit}'
         )
     reader = bag_io.open_reader(path)
+    check = plausibility and src.msgtype != FLUID_PRESSURE
+    where = f'{path}: topic {src.topic}'
+    peak = 0.0
     try:
-        yield from _std_blocks(
+        for b in _std_blocks(
             path,
             reader,
             src,
@@ -203,7 +244,16 @@ def iter_pressure_blocks(
             factor=factor,
             block_duration=block_duration,
             on_source=on_source,
-        )
+        ):
+            if check and b.samples.size:
+                finite = b.samples[np.isfinite(b.samples)]
+                if finite.size:
+                    peak = max(peak, float(np.abs(finite).max()))
+                    if peak > PLAUSIBLE_PA[1]:  # too high: stop before the block is used
+                        check_pressure_unit(peak, unit=unit, where=where, flag=flags[0], override=flags[1])
+            yield b
+        if check:  # too low: only known at the end
+            check_pressure_unit(peak, unit=unit, where=where, flag=flags[0], override=flags[1])
     finally:
         reader.close()
 
@@ -414,13 +464,21 @@ class SampleBlockStream:
 
 
 def sample_block_stream(
-    path: str | Path, topics: dict[str, str], *, unit: str = 'Pa'
+    path: str | Path, topics: dict[str, str], *, unit: str = 'Pa', plausibility: bool = True
 ) -> SampleBlockStream | None:
     """A :class:`SampleBlockStream` for a bag with standard-message pressure and no SampleBlocks.
 
     None when the bag has ``/stand/pressure/block``, or no (or an ambiguous) pressure topic
     (FluidPressure, or a numeric topic whose name contains ``press``), or its rate cannot be
-    estimated: the replay then plays the bag as recorded. Numeric topics carry no unit: Pa.
+    estimated: the replay then plays the bag as recorded. Numeric topics carry no unit:
+    ``unit`` (``pressure_unit``, default Pa) converts them, and with ``plausibility`` their
+    values are checked against it over the whole topic before anything is played.
+
+    Raises
+    ------
+    PressureSourceError
+        ``unit`` unknown (or not Pa for FluidPressure), or the numeric topic's values are
+        implausible for it (:func:`check_pressure_unit`).
     """
     path = Path(path)
     norm = {t: bag_io.normalize_type(m) for t, m in topics.items()}
@@ -432,17 +490,34 @@ def sample_block_stream(
         return None
     if src.msgtype != FLUID_PRESSURE and 'press' not in src.topic.lower():
         return None  # a lone numeric topic of any name is not taken for pressure in a replay
-    factor = 1.0 if src.msgtype == FLUID_PRESSURE else _UNITS.get(unit.lower(), 1.0)
-    found: dict[str, Any] = {}
-
-    def on_source(_s: PressureSource, _how: str) -> None:
-        found['ok'] = True
-
+    if unit.lower() not in _UNITS:
+        raise PressureSourceError(f'{path}: unknown pressure_unit {unit!r} (use Pa, kPa, MPa, bar or psi)')
+    if src.msgtype == FLUID_PRESSURE and unit.lower() != 'pa':
+        raise PressureSourceError(
+            f'{path}: topic {src.topic}: FluidPressure is in Pa by definition, pressure_unit says {unit}'
+        )
+    factor = 1.0 if src.msgtype == FLUID_PRESSURE else _UNITS[unit.lower()]
     try:
-        gen = iter_pressure_blocks(path, topic=src.topic, unit=unit, on_source=on_source)
+        gen = iter_pressure_blocks(
+            path,
+            topic=src.topic,
+            unit=unit,
+            plausibility=plausibility,
+            flags=(
+                'pressure_unit',
+                'pressure_plausibility:=false; srm run: --pressure-unit, --no-plausibility',
+            ),
+        )
         first = next(gen, None)
+        if src.msgtype != FLUID_PRESSURE and plausibility and first is not None:
+            for _ in gen:  # the whole topic: implausible values raise before playing
+                pass
         gen.close()
-    except (PressureSourceError, BagError):
+    except PressureSourceError as exc:
+        if 'implausible' in str(exc):
+            raise
+        return None
+    except BagError:
         return None
     if first is None:
         return None

@@ -159,7 +159,8 @@ class ReplayBag:
     """
 
     def __init__(self, path: str | Path, *, skip_damaged: bool = False,
-                 on_damage: Callable[[Any], None] | None = None) -> None:
+                 on_damage: Callable[[Any], None] | None = None, pressure_unit: str = 'Pa',
+                 pressure_plausibility: bool = True) -> None:
         from srm_stand.integrity import damage_message, damaged_chunks
 
         self.path = Path(path)
@@ -191,9 +192,14 @@ class ReplayBag:
         self.start_ns = int(self._reader.start_time)
         # pressure recorded only as standard messages (FluidPressure, Float64[Multi]Array):
         # SampleBlocks made on the fly (srm_stand.pressure_sources), played on /stand/pressure/block
-        from srm_stand.pressure_sources import sample_block_stream
+        from srm_stand.pressure_sources import PressureSourceError, sample_block_stream
 
-        self._std = sample_block_stream(self.path, {t: i.msgtype for t, i in self.topics.items()})
+        try:
+            self._std = sample_block_stream(self.path, {t: i.msgtype for t, i in self.topics.items()},
+                                            unit=pressure_unit, plausibility=pressure_plausibility)
+        except PressureSourceError as exc:
+            self._reader.close()
+            raise ReplayError(str(exc)) from None
         if self._std is not None:
             self.topics[PRESSURE_BLOCK_TOPIC] = TopicInfo(PRESSURE_BLOCK_TOPIC, SAMPLE_BLOCK_TYPE,
                                                           self._std.block_count)

@@ -264,6 +264,8 @@ class ReplayNode(GraphNode):
         self.create_subscription(String, topics.READY.name, self._on_ready,
                                  QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                                             durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        if waits:
+            self.send_probe()  # the probe writer now, so that discovery matches it with the rest
         waited = [t for t in self._list_param('wait_topics')]
         if waited:
             missing = [t for t in waited if t not in self._pubs and _abs(t) not in map(_abs, self._pubs)]
@@ -334,7 +336,7 @@ class ReplayNode(GraphNode):
             except ValueError:
                 raise ReplayError(f"parameter 'graph_wait_extra': {item!r} is not 'topic=N'") from None
         return barrier_missing(reports, self._list_param('graph_wait_nodes'),
-                               recorder=self._params['graph_recorder'], extra=extra)
+                               recorder=self._params['graph_recorder'], extra=extra, prober=self.get_name())
 
     def _wait_for_graph(self) -> bool:
         """The start-up barrier (:mod:`srm_stand.graph_check`); True to play, False if stopped."""
@@ -344,7 +346,11 @@ class ReplayNode(GraphNode):
         t0 = time.monotonic()
         nodes = ', '.join(self._list_param('graph_wait_nodes')) or 'no node'
         self.get_logger().info(f'start-up barrier: waiting for {nodes} and every matched endpoint')
+        next_probe = 0.0
         while not self._stop.is_set():
+            if time.monotonic() >= next_probe:  # data-path probes, every 20 ms while waiting
+                self.send_probe()
+                next_probe = time.monotonic() + 0.02
             missing = self._barrier_missing()
             if not missing:
                 self.get_logger().info(f'start-up barrier passed in {time.monotonic() - t0:.2f} s')
