@@ -254,12 +254,13 @@ class _Publishers:
         m.sample_rate = float(block.sample_rate)
         m.first_index = int(block.first_index)
         m.samples = array.array('d', block.samples.astype('<f8', copy=False).tobytes())
+        t_pub = time.time_ns()  # before publish(): a subscriber may act on it before publish() returns
         pub.publish(m)
         self.published += 1
         if self.timing is not None:
             idx, ns = self.timing.setdefault(block.sensor_id, (array.array('q'), array.array('q')))
             idx.append(block.first_index)
-            ns.append(time.time_ns())
+            ns.append(t_pub)
         if self._window:
             n = self._unacked.get(topic, 0) + 1
             if n >= self._window:
