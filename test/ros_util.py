@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
-__all__ = ['NodeProcess', 'start_node']
+__all__ = ['NodeProcess', 'SrmProcess', 'start_node']
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 class NodeProcess:
@@ -50,3 +54,70 @@ class NodeProcess:
 def start_node(module: str, *ros_args: str, log_dir: Path) -> NodeProcess:
     """Start ``python -m module --ros-args *ros_args`` with the test's ROS environment."""
     return NodeProcess(module, ros_args, log_dir=log_dir)
+
+
+class SrmProcess:
+    """``srm ARGS`` (``python -m srm_stand.cli``) in a child process, its output (stdout and
+    stderr) collected line by line in :attr:`lines` by a reader thread."""
+
+    def __init__(self, *args: str, env: dict[str, str] | None = None, cwd: Path = REPO) -> None:
+        self.proc = subprocess.Popen([sys.executable, '-m', 'srm_stand.cli', *args], stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True, cwd=cwd,
+                                     env=os.environ.copy() if env is None else env)
+        self.lines: list[str] = []
+        self._t = threading.Thread(target=self._read, daemon=True)
+        self._t.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip('\n'))
+
+    @property
+    def text(self) -> str:
+        """Everything printed so far."""
+        return '\n'.join(self.lines)
+
+    def wait_line(self, text: str, timeout: float) -> None:
+        """Wait for a line containing ``text``; AssertionError with the output if none comes."""
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            if any(text in ln for ln in self.lines):
+                return
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        raise AssertionError(f'no line with {text!r}:\n' + self.text)
+
+    def wait(self, timeout: float) -> int:
+        """Wait for the command to exit by itself; returns its exit code."""
+        rc = self.proc.wait(timeout=timeout)
+        self._t.join(timeout=5)
+        return rc
+
+    def stop(self, timeout: float = 60.0) -> int:
+        """SIGINT (Ctrl-C), as a user would; SIGKILL only if it hangs. Returns the exit code."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        try:
+            rc = self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            rc = self.proc.wait()
+        self._t.join(timeout=5)
+        return rc
+
+    def kill(self) -> None:
+        """SIGKILL, if still running."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+    def pids(self) -> dict[str, int]:
+        """Module -> pid of every node the launcher said it started."""
+        out = {}
+        for line in list(self.lines):
+            m = re.search(r'started (\S+) \(pid (\d+)\)', line)
+            if m:
+                out[m.group(1)] = int(m.group(2))
+        return out

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import signal
 import socket
 import subprocess
 import sys
@@ -23,6 +21,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from ros_util import SrmProcess
 
 from srm_stand.bag_io import iter_raw, open_reader, read_channels, typestore
 
@@ -32,51 +31,8 @@ ROOT = Path(__file__).resolve().parents[2]
 BAGS = ('sprm01_288K_nominal', 'sprm01_313K_hf', 'sprm01_233K_violent', 'sprm01_233K_lf_two_zones')
 
 
-class Proc:
-    """``srm ...`` in a child process, its output collected line by line."""
-
-    def __init__(self, *args: str) -> None:
-        self.proc = subprocess.Popen(
-            [sys.executable, '-m', 'srm_stand.cli', *args],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            cwd=ROOT,
-            env=os.environ.copy(),
-        )
-        self.lines: list[str] = []
-        self._t = threading.Thread(target=self._read, daemon=True)
-        self._t.start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip('\n'))
-
-    def wait_line(self, text: str, timeout: float) -> None:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if any(text in ln for ln in self.lines):
-                return
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.05)
-        raise AssertionError(f'no line with {text!r}:\n' + self.text)
-
-    def stop(self, timeout: float = 60.0) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-        try:
-            rc = self.proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            rc = self.proc.wait()
-        self._t.join(timeout=5)
-        return rc
-
-    @property
-    def text(self) -> str:
-        return '\n'.join(self.lines)
+#: ``srm ...`` in a child process (from the repository), its output collected line by line
+Proc = SrmProcess
 
 
 def _free_port() -> int:

@@ -66,6 +66,40 @@ def test_barrier_extra_subscribers() -> None:
         '/nope: not published (asked to wait for 2 subscriber(s))']
 
 
+def test_barrier_waits_for_the_data_path_probe_of_every_subscriber() -> None:
+    """Matched by discovery is not enough: each subscriber of the prober's topics must have
+    heard one of its probes (with --tls the TCP connection comes after the match)."""
+    reports = {
+        'replay_node': {**_rep({'/stand/pressure/block': 2}), 'heard': []},
+        'recorder': {**_rep(subs={'/stand/pressure/block': 1}), 'heard': ['replay_node']},
+        'recorder_ctl': {**_rep(subs={'/stand/pressure/block': 1, '/flight/state': 0}), 'heard': []},
+        # a node subscribing to nothing of the replay's needs no probe
+        'viewer': {**_rep(subs={'/flight/state': 0}), 'heard': []},
+    }
+    waits = ['recorder', 'recorder_ctl', 'viewer']
+    assert barrier_missing(reports, waits, prober='replay_node') == [
+        'recorder_ctl: no data-path probe from replay_node received yet (subscribes to '
+        '/stand/pressure/block: connection not up)']
+    assert barrier_missing(reports, waits) == []  # without a prober: matched counts only
+    reports['recorder_ctl']['heard'] = ['replay_node']
+    assert barrier_missing(reports, waits, prober='replay_node') == []
+
+
+def test_barrier_exempts_reports_without_a_heard_list() -> None:
+    reports = {'replay_node': _rep({'/chatter': 1}), 'other': _rep(subs={'/chatter': 1})}
+    assert barrier_missing(reports, ['other'], prober='replay_node') == []
+
+
+def test_barrier_waits_for_a_topic_a_node_will_subscribe_to() -> None:
+    """A recorder reports its named topics before it has subscribed (0 matched publishers)."""
+    reports = {'replay_node': _rep({'/stand/pressure/block': 1}),
+               'recorder': _rep(subs={'/stand/pressure/block': 1}),
+               'recorder_ctl': _rep(subs={'/stand/pressure/block': 0})}
+    assert barrier_missing(reports, ['recorder', 'recorder_ctl']) == [
+        'replay_node: /stand/pressure/block matched 1 of 2 subscribers (recorder, recorder_ctl)',
+        'recorder_ctl: /stand/pressure/block matched 0 of 1 publishers']
+
+
 def test_parse_report() -> None:
     r = parse_report(json.dumps({'node': 'flight', 'pubs': {'/flight/state': 1}}))
     assert r == {'node': 'flight', 'pubs': {'/flight/state': 1}, 'subs': {}}

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ros_util import SrmProcess
 
 from srm_stand import bag_io
 from srm_stand.launcher import _split
@@ -33,44 +34,8 @@ def _make_bag(path: Path, seconds: float = 2.0) -> Path:
     return bag_io.write_canonical_bag(path, chans, firing=bag_io.FiringInfo(motor='sprm01'))
 
 
-class Launcher:
-    """``srm ...`` in a child process, its output collected line by line."""
-
-    def __init__(self, *args: str, env: dict[str, str] | None = None) -> None:
-        self.proc = subprocess.Popen([sys.executable, '-m', 'srm_stand.cli', *args], stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, env=env or os.environ.copy(), text=True)
-        self.lines: list[str] = []
-        self._t = threading.Thread(target=self._read, daemon=True)
-        self._t.start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip('\n'))
-
-    def wait_line(self, text: str, timeout: float) -> None:
-        t_end = time.monotonic() + timeout
-        while time.monotonic() < t_end:
-            if any(text in ln for ln in self.lines):
-                return
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.05)
-        raise AssertionError(f'no line with {text!r}:\n' + '\n'.join(self.lines))
-
-    def wait(self, timeout: float) -> int:
-        rc = self.proc.wait(timeout=timeout)
-        self._t.join(timeout=5)
-        return rc
-
-    def kill(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait()
-
-    @property
-    def text(self) -> str:
-        return '\n'.join(self.lines)
+#: ``srm ...`` in a child process, its output collected line by line
+Launcher = SrmProcess
 
 
 def _block_messages(path: Path, topic: str) -> list[bytes]:

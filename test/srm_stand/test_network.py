@@ -7,12 +7,12 @@ import re
 import socket
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 from xml.etree import ElementTree
 
 import pytest
+from ros_util import SrmProcess
 
 from srm_stand import network
 from srm_stand.errors import NetworkError
@@ -135,40 +135,6 @@ def test_process_sockets_sees_real_sockets() -> None:
 # ---------------------------------------------------------------------------------------------
 
 
-class _Run:
-    """``srm run ...`` in a child process; output lines collected."""
-
-    def __init__(self, args: list[str], env: dict[str, str]) -> None:
-        self.proc = subprocess.Popen([sys.executable, '-m', 'srm_stand.cli', 'run', *args],
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True)
-        self.lines: list[str] = []
-        self._t = threading.Thread(target=self._read, daemon=True)
-        self._t.start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip('\n'))
-
-    def pids(self) -> dict[str, int]:
-        out = {}
-        for line in list(self.lines):
-            m = re.search(r'started (\S+) \(pid (\d+)\)', line)
-            if m:
-                out[m.group(1)] = int(m.group(2))
-        return out
-
-    def stop(self) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(2)
-            try:
-                self.proc.wait(timeout=60)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-        self._t.join(timeout=5)
-        return self.proc.wait()
-
-
 def _user_shell_env() -> dict[str, str]:
     """A user's shell that knows nothing of the project's profile: rmw's LOCALHOST range and no
     FASTRTPS_DEFAULT_PROFILES_FILE (what ``tools/env.sh`` exported before this mode existed).
@@ -188,8 +154,8 @@ def test_default_graph_listens_on_loopback_only(tmp_path: Path) -> None:
     if not bag.exists():
         pytest.skip(f'{bag} not generated')
     extra = os.environ.get('SRM_TEST_NETWORK_RUN_ARGS', '').split()  # e.g. --no-analysis while debugging
-    run = _Run(['--bag', str(bag), '--record', str(tmp_path / 'rec'), '--foxglove', '--foxglove-port', '0',
-                *extra, '--', '-p', 'loop:=true'], _user_shell_env())
+    run = SrmProcess('run', '--bag', str(bag), '--record', str(tmp_path / 'rec'), '--foxglove',
+                     '--foxglove-port', '0', *extra, '--', '-p', 'loop:=true', env=_user_shell_env())
     seen: dict[str, set[network.SocketEntry]] = {}
     try:
         t_end = time.monotonic() + 90
@@ -371,3 +337,60 @@ def test_tls_probe_of_a_real_server(tls_keystores: tuple[Path, Path]) -> None:
     res = _srm('discovery-server', '--port', str(port), '--tls', str(ks / 'nowhere'))
     assert res.returncode == 2
     assert re.search(r'error: keystore .*nowhere: not a directory', res.stderr.strip())
+
+
+# ---------------------------------------------------------------------------------------------
+# start-up barrier: a node's report says what it will subscribe to and which probes it heard
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.ros
+def test_recorder_reports_pending_topics_and_the_probes_it_heard(tmp_path: Path) -> None:
+    """A recorder with a named topic that has no publisher yet reports it with 0 matched
+    publishers (the barrier waits for it), and lists a node once that node's data-path probe
+    (``/_srm/probe``) reached it: both by real DDS, the recorder in a process of its own."""
+    import json
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from ros_util import start_node
+    from std_msgs.msg import String
+
+    from srm_stand import topics
+
+    topic = f'/tprobe{os.getpid()}/stand/pressure/block'
+    rec = start_node('srm_stand.recorder_node', '-r', '__node:=recorder_probe', '-p', f'topics:=[{topic}]',
+                     '-p', f'output:={tmp_path / "bag"}', log_dir=tmp_path)
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('probe_tester', context=context)
+    reports: list[dict] = []
+    node.create_subscription(String, topics.READY.name, lambda m: reports.append(json.loads(m.data)),
+                             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    probe = node.create_publisher(String, topics.PROBE.name, QoSProfile(
+        depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    ex = rclpy.executors.SingleThreadedExecutor(context=context)
+    ex.add_node(node)
+
+    def mine() -> list[dict]:
+        return [r for r in reports if r['node'] == 'recorder_probe']
+
+    try:
+        t_end = time.monotonic() + 30
+        while time.monotonic() < t_end and not mine():
+            ex.spin_once(timeout_sec=0.05)
+        assert mine(), rec.log()
+        assert mine()[0]['subs'] == {topic: 0}
+        assert mine()[0]['heard'] == []
+        while time.monotonic() < t_end and not any('probe_tester' in r['heard'] for r in mine()):
+            probe.publish(String(data='probe_tester'))
+            ex.spin_once(timeout_sec=0.05)
+        assert any(r['heard'] == ['probe_tester'] for r in mine()), (mine()[-1], rec.log())
+    finally:
+        ex.remove_node(node)
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        rc = rec.stop()
+    assert rc == 0, rec.log()

@@ -102,6 +102,29 @@ def _in_ns(ns: str, args: list[str], log: Path, env: dict[str, str]) -> subproce
                             stderr=subprocess.STDOUT, env=env)
 
 
+def _discovery_server(ns: str, addr: str, log: Path, env: dict[str, str],
+                      tls: Path | None = None) -> subprocess.Popen[bytes]:
+    """``srm discovery-server --listen ADDR [--tls KS]`` inside namespace ``ns``."""
+    extra = ['--tls', str(tls)] if tls is not None else []
+    return _in_ns(ns, [sys.executable, '-m', 'srm_stand.cli', 'discovery-server', '--listen', addr, *extra],
+                  log, env)
+
+
+def _stop(procs: list[subprocess.Popen[bytes]], server: subprocess.Popen[bytes] | None = None) -> None:
+    """SIGINT to every process still running (SIGKILL after 20 s), then to the discovery server."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            p.kill()
+    if server is not None:
+        server.send_signal(signal.SIGINT)
+        server.wait(timeout=10)
+
+
 def _counts(path: Path) -> dict[str, int]:
     reader = bag_io.open_reader(path)
     try:
@@ -119,8 +142,7 @@ def test_graph_split_over_two_namespaces(namespaces: tuple[str, str], tmp_path: 
     env = dict(os.environ, SRM_NETWORK='lab', SRM_DISCOVERY_SERVER=f'{ADDR_A}:11811')
     py = sys.executable
     topics = '[/stand/pressure/block,/stand/thrust/block,/stand/firing]'
-    server = _in_ns(a, [py, '-m', 'srm_stand.cli', 'discovery-server', '--listen', ADDR_A],
-                    tmp_path / 'ds.log', env)
+    server = _discovery_server(a, ADDR_A, tmp_path / 'ds.log', env)
     procs = []
     try:
         time.sleep(1.0)
@@ -138,16 +160,7 @@ def test_graph_split_over_two_namespaces(namespaces: tuple[str, str], tmp_path: 
         assert replay.wait(timeout=90) == 0, (tmp_path / 'replay.log').read_text()
         time.sleep(1.0)
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        server.send_signal(signal.SIGINT)
-        server.wait(timeout=10)
+        _stop(procs, server)
     expected = _counts(BAG)
     for name in ('rec_a', 'rec_b'):
         got = _counts(tmp_path / name)
@@ -185,6 +198,15 @@ print('received', sum(1 for s in got if s != 'intruder'), 'published', k, flush=
 '''
 
 
+def _intruder_result(log: Path) -> str:
+    """The intruder's 'received N published M' line (Fast DDS may log errors after it, e.g. the
+    refused TLS handshakes of the intruder with a foreign certificate)."""
+    text = log.read_text(errors='replace')
+    found = re.findall(r'^received \d+ published \d+$', text, flags=re.M)
+    assert found, f'{log}: the intruder printed no result:\n{text[-2000:]}'
+    return found[-1]
+
+
 def _intruder_env(server: str | None) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items()
            if not k.startswith(('SRM_', 'ROS_DISCOVERY', 'ROS_SUPER', 'FASTRTPS_', 'ROS_SECURITY'))}
@@ -200,8 +222,7 @@ def _run_with_intruder(lab: Lab, tmp_path: Path, server_known: bool) -> tuple[di
     (a, b, c), (addr_a, _, _) = lab.hosts, lab.addrs
     env = dict(os.environ, SRM_NETWORK='lab', SRM_DISCOVERY_SERVER=f'{addr_a}:11811')
     py = sys.executable
-    server = _in_ns(a, [py, '-m', 'srm_stand.cli', 'discovery-server', '--listen', addr_a],
-                    tmp_path / 'ds.log', env)
+    server = _discovery_server(a, addr_a, tmp_path / 'ds.log', env)
     procs = []
     try:
         time.sleep(1.0)
@@ -221,17 +242,8 @@ def _run_with_intruder(lab: Lab, tmp_path: Path, server_known: bool) -> tuple[di
         assert intruder.wait(timeout=60) == 0, (tmp_path / 'intruder.log').read_text()
         time.sleep(1.0)
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        server.send_signal(signal.SIGINT)
-        server.wait(timeout=10)
-    last = (tmp_path / 'intruder.log').read_text().strip().splitlines()[-1]
+        _stop(procs, server)
+    last = _intruder_result(tmp_path / 'intruder.log')
     return _counts(tmp_path / 'rec_b'), last
 
 
@@ -334,8 +346,7 @@ def test_full_graph_split_matches_one_host(lab3: Lab, tmp_path: Path) -> None:
     # split over two namespaces through the discovery server in A
     env = dict(os.environ)
     lab = ['--network', 'lab', '--discovery-server', f'{addr_a}:11811']
-    server = _in_ns(a, [sys.executable, '-m', 'srm_stand.cli', 'discovery-server', '--listen', addr_a],
-                    tmp_path / 'ds.log', env)
+    server = _discovery_server(a, addr_a, tmp_path / 'ds.log', env)
     control = stand = None
     try:
         time.sleep(1.0)
@@ -351,8 +362,7 @@ def test_full_graph_split_matches_one_host(lab3: Lab, tmp_path: Path) -> None:
         for launcher in (stand, control):
             if launcher is not None:
                 launcher.stop()
-        server.send_signal(signal.SIGINT)
-        server.wait(timeout=10)
+        _stop([], server)
     c_one, c_split = _counts(tmp_path / 'one'), _counts(tmp_path / 'split')
     for topic in _DETERMINISTIC:
         assert c_split.get(topic) == c_one.get(topic), (topic, c_split.get(topic), c_one.get(topic))
@@ -400,8 +410,7 @@ def _tls_run(lab: Lab, tmp_path: Path, *, intruders: bool) -> tuple[int, dict[st
     server = f'{addr_a}:11811'
     env = dict(os.environ, SRM_NETWORK='lab', SRM_DISCOVERY_SERVER=server, SRM_TLS=str(ks))
     py = sys.executable
-    ds = _in_ns(a, [py, '-m', 'srm_stand.cli', 'discovery-server', '--listen', addr_a, '--tls', str(ks)],
-                tmp_path / 'ds.log', env)
+    ds = _discovery_server(a, addr_a, tmp_path / 'ds.log', env, tls=ks)
     # intruder profiles, written the way the nodes' are, then disarmed
     good = network.tls_profile_xml(addr_c, (addr_a, 11811), ks, '/srm/recorder')
     no_tls = tmp_path / 'no_tls.xml'
@@ -426,8 +435,7 @@ def _tls_run(lab: Lab, tmp_path: Path, *, intruders: bool) -> tuple[int, dict[st
         time.sleep(3.0)
         args = ['--network', 'lab', '--discovery-server', server, '--tls', str(ks), '--bag', str(BAG),
                 '--rate', '1', '--no-analysis', '--no-flight', '--record', str(tmp_path / 'rec_a'),
-                '--', '-p', 'graph_wait_nodes:=[recorder,recorder_ctl]',  # and the control room's
-                '-p', 'qos_depth:=1000']  # history for the blocks sent while TLS connects
+                '--', '-p', 'graph_wait_nodes:=[recorder,recorder_ctl]']  # and the control room's
         stand = _Launcher(a, args, tmp_path / 'stand.log', env)
         stand.wait_for('replay finished', 120)
         assert all(p.poll() is None for p in procs[1:]), 'an intruder ended before the replay did'
@@ -437,38 +445,24 @@ def _tls_run(lab: Lab, tmp_path: Path, *, intruders: bool) -> tuple[int, dict[st
     finally:
         if stand is not None:
             stand.stop()
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        ds.send_signal(signal.SIGINT)
-        ds.wait(timeout=10)
+        _stop(procs, ds)
     assert 'TCP + TLS' in (tmp_path / 'ds.log').read_text()
     assert _counts(tmp_path / 'rec_a')['/stand/pressure/block'] == _counts(BAG)['/stand/pressure/block']
-    lines = {name: (tmp_path / f'{name}.log').read_text().strip().splitlines()[-1] for name in who}
+    lines = {name: _intruder_result(tmp_path / f'{name}.log') for name in who}
     return _counts(tmp_path / 'rec_b').get('/stand/pressure/block', 0), lines
 
 
-# Known defect of the experimental --tls mode (docs/network.md): on the idle CI machine too,
-# the control room's recorder often misses the first blocks (e.g. 142 of 154) because the
-# TCP + TLS connection is set up after the stand's barrier has released the replay. Kept
-# running (not skipped) so that the day it passes shows as XPASS; not strict.
-@pytest.mark.xfail(reason='--tls: first blocks lost to the remote host (TCP + TLS set-up after the '
-                          'start-up barrier), see docs/network.md', strict=False)
 def test_tls_graph_over_two_hosts(lab3: Lab, tmp_path: Path) -> None:
     """`--network lab --tls KS` (TCP + TLS, certificates of the keystore): the control room's
-    recorder gets every block of the stand's replay."""
+    recorder gets every block of the stand's replay. (It used to miss the first ones: its
+    subscription came after the barrier, which now waits for the topics a recorder is going to
+    subscribe to, and for the replay's data-path probe to reach every subscriber.)"""
     if not BAG.exists():
         pytest.skip(f'{BAG} not generated')
     got, _ = _tls_run(lab3, tmp_path, intruders=False)
     assert got == _counts(BAG)['/stand/pressure/block']
 
 
-@pytest.mark.flaky(reruns=2)
 def test_tls_intruders_receive_and_inject_nothing(lab3: Lab, tmp_path: Path) -> None:
     """With `--tls`, three intruders that know the server's address (no TLS over UDP, TCP
     without TLS, a certificate of another keystore) receive no block, and none of their forged

@@ -39,6 +39,12 @@ def test_layout_is_what_rmw_reads(keystore: Path) -> None:
 
 
 @pytest.mark.skipif(shutil.which('openssl') is None, reason='openssl command not installed')
+def _openssl_verify(ca: Path, cert: Path) -> subprocess.CompletedProcess[str]:
+    """``openssl verify -CAfile CA CERT``."""
+    return subprocess.run(['openssl', 'verify', '-CAfile', str(ca), str(cert)], check=False,
+                          capture_output=True, text=True)
+
+
 def test_signatures_verify_with_openssl(keystore: Path) -> None:
     """An independent check: OpenSSL verifies the S/MIME files and the certificate chain."""
     folder = keystore / 'enclaves' / 'srm' / 'replay'
@@ -64,32 +70,10 @@ def test_signatures_verify_with_openssl(keystore: Path) -> None:
             else keystore / 'enclaves' / 'governance.xml'
         )
         assert res.stdout.replace(b'\r\n', b'\n') == plain.read_bytes()
-    res = subprocess.run(
-        [
-            'openssl',
-            'verify',
-            '-CAfile',
-            str(keystore / 'public' / 'identity_ca.cert.pem'),
-            str(folder / 'cert.pem'),
-        ],
-        check=False,
-        capture_output=True,
-        text=True,
-    )
+    res = _openssl_verify(keystore / 'public' / 'identity_ca.cert.pem', folder / 'cert.pem')
     assert res.returncode == 0 and res.stdout.strip().endswith('OK')
     # the permissions CA did not issue node certificates
-    res = subprocess.run(
-        [
-            'openssl',
-            'verify',
-            '-CAfile',
-            str(keystore / 'public' / 'permissions_ca.cert.pem'),
-            str(folder / 'cert.pem'),
-        ],
-        check=False,
-        capture_output=True,
-        text=True,
-    )
+    res = _openssl_verify(keystore / 'public' / 'permissions_ca.cert.pem', folder / 'cert.pem')
     assert res.returncode != 0
 
 
@@ -333,3 +317,54 @@ def test_tampered_or_foreign_signatures(keystore: Path, tmp_path: Path) -> None:
     (folder / 'governance.p7s').write_text('not S/MIME\n')
     with pytest.raises(SecurityError, match=r'analysis/governance.p7s: not an S/MIME signed file'):
         security.validate_enclave(ks, '/srm/analysis', domain=DOMAIN)
+
+
+def test_ros_security_variables_alone_are_checked_as_security(keystore: Path, tmp_path: Path) -> None:
+    """ROS 2's own ROS_SECURITY_ENABLE=true (no --security, strategy Permissive, with which rcl
+    would run a node unprotected when the enclave is missing) goes through the --security
+    checks: one line naming the keystore or enclave, never a node that runs without security."""
+    from srm_stand import network
+
+    env = {'ROS_SECURITY_ENABLE': 'true', 'ROS_SECURITY_STRATEGY': 'Permissive'}
+    with pytest.raises(SecurityError, match=r'ROS_SECURITY_ENABLE=true but ROS_SECURITY_KEYSTORE is not set: '
+                       r'refusing to start unprotected'):
+        network.adopt_ros_security(dict(env))
+    adopted = {**env, 'ROS_SECURITY_KEYSTORE': str(keystore)}
+    network.adopt_ros_security(adopted)
+    assert adopted['SRM_SECURITY'] == str(keystore)
+    untouched = {'ROS_SECURITY_ENABLE': 'false', 'ROS_SECURITY_KEYSTORE': str(keystore)}
+    network.adopt_ros_security(untouched)
+    assert 'SRM_SECURITY' not in untouched
+    # a node started alone: the enclave it names is not in the keystore
+    bag = Path(__file__).resolve().parents[2] / 'bags' / 'sprm01_288K_nominal'
+    node_env = dict(os.environ, **env, ROS_SECURITY_KEYSTORE=str(keystore), ROS_DOMAIN_ID=str(DOMAIN),
+                    ROS_SECURITY_ENCLAVE_OVERRIDE='/srm/recorder')
+    node_env.pop('SRM_SECURITY', None)
+    res = subprocess.run([sys.executable, '-m', 'srm_stand.replay_node', '--ros-args', '-p', f'bag:={bag}'],
+                         check=False, capture_output=True, text=True, env=node_env, timeout=60)
+    assert res.returncode != 0
+    assert re.search(r'enclaves/srm/recorder: no such enclave \(srm security create-enclave',
+                     res.stderr.strip().splitlines()[-1]), res.stderr
+    # srm run: checked before any node starts
+    run_env = {k: v for k, v in node_env.items() if k != 'ROS_SECURITY_ENCLAVE_OVERRIDE'}
+    res = _srm_run('--no-analysis', env=run_env)
+    assert res.returncode == 2 and 'started' not in res.stdout
+    assert re.fullmatch(r'srm run: error: .*enclaves/srm/(flight|recorder): no such enclave '
+                        r'\(srm security create-enclave .*\)', res.stderr.strip()), res.stderr
+
+
+def test_certificate_not_yet_valid_and_grant_expired(keystore: Path, tmp_path: Path) -> None:
+    """A certificate whose validity has not begun, and a current certificate whose signed
+    permissions carry a grant that has ended: one line naming the file each."""
+    ks = _copy(keystore, tmp_path)
+    with pytest.raises(SecurityError, match=r'replay/cert.pem: certificate not valid before 20\d\d-'):
+        security.validate_enclave(ks, '/srm/replay', domain=DOMAIN,
+                                  now=dt.datetime(2001, 1, 1, tzinfo=dt.UTC))
+    # the permissions of an enclave made in 2020 for one day, next to a current certificate
+    security.create_enclave(ks, '/srm/flight', days=1, not_before=dt.datetime(2020, 1, 1, tzinfo=dt.UTC))
+    old = (ks / 'enclaves' / 'srm' / 'flight' / 'permissions.p7s').read_bytes()
+    security.create_enclave(ks, '/srm/flight')
+    (ks / 'enclaves' / 'srm' / 'flight' / 'permissions.p7s').write_bytes(old)
+    with pytest.raises(SecurityError,
+                       match=r'flight/permissions.p7s: grant /srm/flight expired on 2020-01-02'):
+        security.validate_enclave(ks, '/srm/flight', domain=DOMAIN)

@@ -20,7 +20,7 @@ def test_stand_names_are_those_of_the_canonical_bag() -> None:
     assert topics.STAND_FIRING.type == bag_io.FIRING_INFO_TYPE
 
 
-@pytest.mark.parametrize('t', [*topics.TOPICS.values(), topics.READY], ids=lambda t: t.name)
+@pytest.mark.parametrize('t', [*topics.TOPICS.values(), topics.READY, topics.PROBE], ids=lambda t: t.name)
 def test_every_topic_is_documented_with_its_type_and_qos(t: topics.Topic) -> None:
     row = next((ln for ln in DOC.read_text().splitlines() if ln.startswith(f'| `{t.name}` |')), None)
     assert row is not None, f'{t.name} not in docs/topics.md'

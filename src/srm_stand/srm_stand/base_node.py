@@ -54,7 +54,7 @@ from std_msgs.msg import String
 from srm_stand.errors import NetworkError, SecurityError
 from srm_stand.graph_check import hidden
 from srm_stand.network import configure_process
-from srm_stand.topics import READY, Topic
+from srm_stand.topics import PROBE, READY, Topic
 
 __all__ = ['PARAMETER_ERRORS', 'STOP_SIGNALS', 'CountingPublisher', 'GraphNode', 'qos_profile', 'run_node']
 
@@ -99,6 +99,8 @@ class GraphNode(Node):
       callback counts what it took (:attr:`consumed`, unless ``count_consumed`` is False);
     * :meth:`readiness` (matched endpoints per topic) is published on the hidden latched
       topic ``/_srm/ready`` whenever it changes (the replay's start-up barrier reads it);
+      it also names the nodes whose data-path probes (``/_srm/probe``, :meth:`send_probe`)
+      this node received, so the barrier knows the data path is up, not only discovery;
     * at exit the counts and :attr:`problems` go to the JSON file of the parameter
       ``graph_stats_file`` (the launcher's accounting table).
 
@@ -129,6 +131,9 @@ class GraphNode(Node):
         self.results: dict[str, Any] = {}
         self.graph_done = False
         self._extra_endpoints: list[Any] = []
+        #: nodes whose data-path probe this node received (start-up barrier)
+        self._heard: set[str] = set()
+        self._probe_pub: Any = None
         super().__init__(node_name, **kwargs)
         self.done = threading.Event()
         self.exit_code = 0
@@ -138,6 +143,7 @@ class GraphNode(Node):
         )).value)
         self._ready_pub = super().create_publisher(String, READY.name, qos_profile(READY))
         self._last_report = ''
+        super().create_subscription(String, PROBE.name, self._on_probe, qos_profile(PROBE))
         self._ready_timer = self.create_timer(0.05, self._publish_readiness)
 
     # -- endpoints ----------------------------------------------------------------------
@@ -201,7 +207,19 @@ class GraphNode(Node):
                 pubs[name] = min(pubs.get(name, 1 << 30), ep.get_subscription_count())
             else:
                 subs[name] = min(subs.get(name, 1 << 30), ep.get_publisher_count())
-        return {'node': self.get_name(), 'pubs': pubs, 'subs': subs, 'done': self.graph_done}
+        return {'node': self.get_name(), 'pubs': pubs, 'subs': subs, 'heard': sorted(self._heard),
+                'done': self.graph_done}
+
+    def send_probe(self) -> None:
+        """Publish one data-path probe (this node's name on ``/_srm/probe``; the start-up barrier)."""
+        if self._probe_pub is None:
+            self._probe_pub = super().create_publisher(String, PROBE.name, qos_profile(PROBE))
+        self._probe_pub.publish(String(data=self.get_name()))
+
+    def _on_probe(self, msg: Any) -> None:
+        if msg.data not in self._heard and msg.data != self.get_name():
+            self._heard.add(msg.data)
+            self._publish_readiness()  # at once: the sender's barrier waits for it
 
     def _publish_readiness(self) -> None:
         text = json.dumps(self.readiness(), sort_keys=True)

@@ -7,7 +7,14 @@ replay (:mod:`srm_stand.replay_node`) starts playing only when :func:`barrier_mi
 nothing missing: every node it waits for has reported, every publisher in the graph is
 matched with every node of the graph that subscribes to its topic (plus the extra
 subscribers the user asked for), every such subscription is matched with every publisher of
-its topic, and the recorder (when there is one) is subscribed to every published topic.
+its topic, the recorder (when there is one) is subscribed to every published topic, and
+every node that subscribes to a topic of the replay has received one of the replay's
+data-path probes (``/_srm/probe``; the report's ``heard`` list). Matched counts come from
+discovery, which in the lab mode travels through the discovery server; the probe proves that
+a message of the replay's participant really reached the subscriber's (with ``--tls`` the
+TCP + TLS connection between the two hosts is set up only after discovery matched them).
+A node that is still going to subscribe (the recorder's named topics, subscribed when their
+publisher is discovered) reports those topics with 0 matched publishers.
 
 At the end the launcher merges the per-node counts (published, consumed) with the recorded
 counts into one table (:func:`account`), and every difference is a problem that makes
@@ -44,7 +51,8 @@ def parse_report(text: str) -> dict[str, Any]:
 
 
 def barrier_missing(reports: Mapping[str, Mapping[str, Any]], wait_nodes: Sequence[str], *,
-                    recorder: str = '', extra: Mapping[str, int] | None = None) -> list[str]:
+                    recorder: str = '', extra: Mapping[str, int] | None = None,
+                    prober: str = '') -> list[str]:
     """What the start-up barrier still waits for (empty = play).
 
     Parameters
@@ -57,6 +65,10 @@ def barrier_missing(reports: Mapping[str, Mapping[str, Any]], wait_nodes: Sequen
         Name of the recorder node ('' = none): it must subscribe to every published topic.
     extra : mapping, optional
         Topic -> number of subscribers outside the graph to wait for as well.
+    prober : str
+        Name of the node that sends data-path probes ('' = none, matched counts only):
+        every node subscribing to one of its published topics must list it in ``heard``
+        (reports without a ``heard`` list, from nodes that do not take probes, are exempt).
 
     Returns
     -------
@@ -88,6 +100,15 @@ def barrier_missing(reports: Mapping[str, Mapping[str, Any]], wait_nodes: Sequen
             have = int(reports[s]['subs'][t])
             if have < need:
                 missing.append(f'{s}: {t} matched {have} of {need} publishers')
+    if prober in reports:
+        for s in sorted(reports):
+            heard = reports[s].get('heard')
+            if s == prober or heard is None or prober in heard:
+                continue
+            shared = sorted(t for t in reports[s].get('subs', {}) if prober in pubs.get(t, []))
+            if shared:
+                missing.append(f'{s}: no data-path probe from {prober} received yet (subscribes to '
+                               f'{shared[0]}{" and more" if len(shared) > 1 else ""}: connection not up)')
     for t, n in sorted(extra.items()):
         if t not in pubs:
             missing.append(f'{t}: not published (asked to wait for {n} subscriber(s))')

@@ -35,7 +35,7 @@ from collections.abc import Mapping, MutableMapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from srm_stand.errors import NetworkError, SrmStandError
+from srm_stand.errors import NetworkError, SecurityError, SrmStandError
 
 __all__ = [
     'DEFAULT_DISCOVERY_PORT',
@@ -48,6 +48,7 @@ __all__ = [
     'NetworkConfig',
     'SocketEntry',
     'add_launcher_options',
+    'adopt_ros_security',
     'check_discovery_server',
     'config_from_env',
     'configure_environment',
@@ -552,6 +553,7 @@ def configure_process(env: MutableMapping[str, str] | None = None) -> NetworkCon
         ``SRM_SECURITY`` names an unusable keystore, or this Fast DDS has no security plugins.
     """
     env = os.environ if env is None else env
+    adopt_ros_security(env)
     config = config_from_env(env)
     if config.tls is not None:
         check_tls_enclave(config.tls, config.enclave or '', env)
@@ -568,6 +570,27 @@ def configure_process(env: MutableMapping[str, str] | None = None) -> NetworkCon
 
         configure_security(env)
     return config
+
+
+def adopt_ros_security(env: MutableMapping[str, str]) -> None:
+    """ROS 2's own ``ROS_SECURITY_ENABLE=true`` (without ``SRM_SECURITY``) is taken as ``--security``.
+
+    rcl alone would run the node without security when the keystore or enclave is missing
+    and ``ROS_SECURITY_STRATEGY`` is not ``Enforce`` (its default is ``Permissive``): here the
+    keystore goes through the same checks as ``--security``, which then sets ``Enforce``.
+
+    Raises
+    ------
+    SecurityError
+        ``ROS_SECURITY_ENABLE=true`` without ``ROS_SECURITY_KEYSTORE``.
+    """
+    if env.get(ENV_SECURITY, '').strip() or env.get('ROS_SECURITY_ENABLE', '').strip().lower() != 'true':
+        return
+    keystore = env.get('ROS_SECURITY_KEYSTORE', '').strip()
+    if not keystore:
+        raise SecurityError('ROS_SECURITY_ENABLE=true but ROS_SECURITY_KEYSTORE is not set: '
+                            'refusing to start unprotected (give the keystore, or use --security DIR)')
+    env[ENV_SECURITY] = keystore
 
 
 def check_tls_enclave(keystore: Path, enclave: str, env: Mapping[str, str]) -> None:
@@ -613,6 +636,9 @@ def graph_environment(args: object, nodes: Sequence[str], base: Mapping[str, str
         One line naming the option, address or file.
     """
     base = os.environ if base is None else base
+    if not getattr(args, 'security', None):
+        base = dict(base)
+        adopt_ros_security(base)
     keep = (ENV_NETWORK, ENV_DISCOVERY_SERVER, ENV_INTERFACE, ENV_SECURITY, ENV_TLS, 'ROS_DOMAIN_ID',
             'RMW_IMPLEMENTATION')
     env = {k: v for k, v in base.items() if k in keep}

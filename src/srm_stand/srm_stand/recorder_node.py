@@ -177,6 +177,16 @@ class RecorderNode(GraphNode):
         self._keep_all = p['keep_all']
         return p
 
+    def readiness(self) -> dict[str, Any]:
+        """GraphNode's report, plus every named topic not subscribed yet with 0 matched publishers
+        (it is subscribed when its publisher is discovered): the start-up barrier waits for it."""
+        report = super().readiness()
+        for t in sorted(getattr(self, '_topics', ())):
+            name = self.resolve_topic_name(t)
+            if name not in self._subscriptions_by_topic and name not in self._skipped and self._wanted(name):
+                report['subs'].setdefault(name, 0)
+        return report
+
     # -- discovery ----------------------------------------------------------------------
     def _wanted(self, topic: str) -> bool:
         if self._exclude is not None and self._exclude.search(topic):

@@ -26,6 +26,7 @@ __all__ = [
     'FLIGHT_SUMMARY',
     'FLIGHT_TOPICS',
     'FOXGLOVE_TOPICS',
+    'PROBE',
     'READY',
     'REPLAY_STATUS',
     'STAND_FIRING',
@@ -101,6 +102,11 @@ FLIGHT_SUMMARY = Topic('/flight/summary', 'srm_interfaces/msg/FlightSummary', tr
 # -- graph bookkeeping (hidden: not recorded, not served) ----------------------------------------
 #: Readiness reports of the nodes (start-up barrier), JSON in std_msgs/String, one latched sample per node.
 READY = Topic('/_srm/ready', 'std_msgs/msg/String', transient_local=True, depth=1)
+#: Data-path probes of the start-up barrier: the replay (or acquisition) node publishes its name here
+#: while it waits; every node lists the senders it heard in its readiness report, so a report
+#: proves that a message of the sender really reached that node (TCP/TLS connection up), not only
+#: that discovery matched the endpoints.
+PROBE = Topic('/_srm/probe', 'std_msgs/msg/String', depth=10)
 
 STAND_TOPICS: tuple[Topic, ...] = (STAND_PRESSURE_BLOCK, STAND_THRUST_BLOCK, STAND_PRESSURE, STAND_THRUST,
                                    STAND_FIRING, CLOCK, REPLAY_STATUS)
