@@ -118,8 +118,20 @@ def _nbytes(frame: Any) -> int:
 
 
 class _Base:
+    """What both receivers share: the bound socket (``scheme``), the serving thread, the counters."""
+
+    scheme = ''
+    _kind = socket.SOCK_STREAM
+    _bind_verb = 'listen'
+
     def __init__(
-        self, queue: IngestQueue, host: str, port: int, *, hello_timeout: float, idle_timeout: float
+        self,
+        queue: IngestQueue,
+        host: str = '127.0.0.1',
+        port: int = 0,
+        *,
+        hello_timeout: float = 5.0,
+        idle_timeout: float = 10.0,
     ) -> None:
         self.queue = queue
         self.host, self.port = host, int(port)
@@ -130,6 +142,37 @@ class _Base:
         self.refused = 0
         self.errors = 0
         self.frames = 0
+        self._sock = socket.socket(socket.AF_INET, self._kind)
+        for opt in self._options():
+            self._sock.setsockopt(*opt)
+        try:
+            self._sock.bind((host, self.port))
+        except OSError as exc:
+            self._sock.close()
+            where = f'{self.scheme}://{host}:{port}'
+            raise DaqError(f'{where}: cannot {self._bind_verb} ({exc.strerror})') from None
+        if self._kind == socket.SOCK_STREAM:
+            self._sock.listen(8)
+        self._sock.settimeout(0.2)
+        self.port = self._sock.getsockname()[1]
+
+    @property
+    def url(self) -> str:
+        """``scheme://host:port`` actually bound (the port chosen when 0 was asked)."""
+        return f'{self.scheme}://{self.host}:{self.port}'
+
+    def start(self) -> None:
+        """Serve in a daemon thread."""
+        t = threading.Thread(target=self._run, name=f'daq-{self.scheme}', daemon=True)
+        t.start()
+        self._threads.append(t)
+
+    def _options(self) -> tuple[tuple[int, int, int], ...]:
+        """``setsockopt`` arguments applied before binding."""
+        return ()
+
+    def _run(self) -> None:
+        raise NotImplementedError
 
     def notice(self, level: str, text: str) -> None:
         self.queue.put('notice', Notice(level, text), 0)
@@ -152,32 +195,16 @@ class TcpReceiver(_Base):
     queue : IngestQueue
     host, port : str, int
         Listening address (default 127.0.0.1; port 0 = any free port, see :attr:`port`).
-    hello_timeout : float
-        A connection must send HELLO within this, s.
-    idle_timeout : float
-        A session silent (no frame, not even KEEPALIVE) this long is closed, s.
+    hello_timeout : float, keyword
+        A connection must send HELLO within this, s (default 5).
+    idle_timeout : float, keyword
+        A session silent (no frame, not even KEEPALIVE) this long is closed, s (default 10).
     """
 
-    def __init__(
-        self,
-        queue: IngestQueue,
-        host: str = '127.0.0.1',
-        port: int = 0,
-        *,
-        hello_timeout: float = 5.0,
-        idle_timeout: float = 10.0,
-    ) -> None:
-        super().__init__(queue, host, port, hello_timeout=hello_timeout, idle_timeout=idle_timeout)
-        self._srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        self._srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            self._srv.bind((host, self.port))
-        except OSError as exc:
-            self._srv.close()
-            raise DaqError(f'tcp://{host}:{port}: cannot listen ({exc.strerror})') from None
-        self._srv.listen(8)
-        self._srv.settimeout(0.2)
-        self.port = self._srv.getsockname()[1]
+    scheme = 'tcp'
+
+    def __init__(self, queue: IngestQueue, host: str = '127.0.0.1', port: int = 0, **timeouts: float) -> None:
+        super().__init__(queue, host, port, **timeouts)
         self._lock = threading.Lock()
         self._active: tuple[int, socket.socket, str] | None = None  # (session_id, conn, peer)
         self._done: dict[int, threading.Event] = {}
@@ -185,18 +212,12 @@ class TcpReceiver(_Base):
         self.takeover_wait = 1.0
         self.connections = 0
 
-    @property
-    def url(self) -> str:
-        return f'tcp://{self.host}:{self.port}'
-
-    def start(self) -> None:
-        t = threading.Thread(target=self._accept, name='daq-tcp-accept', daemon=True)
-        t.start()
-        self._threads.append(t)
+    def _options(self) -> tuple[tuple[int, int, int], ...]:
+        return ((socket.SOL_SOCKET, socket.SO_REUSEADDR, 1),)
 
     def stop(self) -> None:
         self._stop.set()
-        self._srv.close()
+        self._sock.close()
         with self._lock:
             if self._active is not None:
                 _close(self._active[1])
@@ -211,10 +232,10 @@ class TcpReceiver(_Base):
                 act[1].sendall(encode_error(text))
             _close(act[1])
 
-    def _accept(self) -> None:
+    def _run(self) -> None:  # accept connections
         while not self._stop.is_set():
             try:
-                conn, addr = self._srv.accept()
+                conn, addr = self._sock.accept()
             except TimeoutError:
                 continue
             except OSError:
@@ -369,26 +390,16 @@ class UdpReceiver(_Base):
     ``idle_timeout`` ends; then another session may start.
     """
 
+    scheme = 'udp'
+    _kind = socket.SOCK_DGRAM
+    _bind_verb = 'bind'
+
     def __init__(
-        self,
-        queue: IngestQueue,
-        host: str = '127.0.0.1',
-        port: int = 0,
-        *,
-        hello_timeout: float = 5.0,
-        idle_timeout: float = 10.0,
-        rcvbuf: int = 8 << 20,
+        self, queue: IngestQueue, host: str = '127.0.0.1', port: int = 0, *, rcvbuf: int = 8 << 20,
+        **timeouts: float,
     ) -> None:
-        super().__init__(queue, host, port, hello_timeout=hello_timeout, idle_timeout=idle_timeout)
-        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
-        try:
-            self._sock.bind((host, self.port))
-        except OSError as exc:
-            self._sock.close()
-            raise DaqError(f'udp://{host}:{port}: cannot bind ({exc.strerror})') from None
-        self._sock.settimeout(0.2)
-        self.port = self._sock.getsockname()[1]
+        self.rcvbuf = int(rcvbuf)
+        super().__init__(queue, host, port, **timeouts)
         self.before_hello = 0
         self.foreign = 0
         self._session: int | None = None
@@ -397,14 +408,8 @@ class UdpReceiver(_Base):
         self._last_error = 0.0
         self._suppressed = 0
 
-    @property
-    def url(self) -> str:
-        return f'udp://{self.host}:{self.port}'
-
-    def start(self) -> None:
-        t = threading.Thread(target=self._run, name='daq-udp', daemon=True)
-        t.start()
-        self._threads.append(t)
+    def _options(self) -> tuple[tuple[int, int, int], ...]:
+        return ((socket.SOL_SOCKET, socket.SO_RCVBUF, self.rcvbuf),)
 
     def stop(self) -> None:
         super().stop()
