@@ -829,7 +829,7 @@ def _verify_part(path: Path, *, decode: bool, start: int = 8, stop: int | None =
                 res.chunks += 1
                 key = (head.start_ns, head.end_ns, head.crc, head.usize)
                 try:
-                    records, checked = _load_chunk(mm, head)
+                    records, checked = _load_chunk(view, head)      # uncompressed: no copy
                     if checked and (key in seen_chunks or key in batch_keys):
                         raise _BadRecordError('duplicated chunk (the same chunk appears twice)')
                 except (_BadRecordError, struct.error) as exc:
@@ -876,6 +876,7 @@ def _verify_part(path: Path, *, decode: bool, start: int = 8, stop: int | None =
         flush()
         if data_end is None:
             crc_to(min(pos, stop))
+        records = None      # chunk records were views of the map: drop them before it is closed
         view.release()
         if final and data_end is None and not any('cut' in p[2] for p in pending):
             damage(pos, size, f'file cut at byte {size} (no data end, summary or footer)')
@@ -1122,11 +1123,32 @@ def _message_index(mm: Any, pos: int, size: int) -> dict[int, Any] | None:
     return out or None
 
 
-def _gather(u8: Any, starts: Any, width: int) -> Any:
-    """``(n, width)`` uint8 rows ``u8[starts[i]:starts[i] + width]``."""
+def _at(buf: Any, dtype: str) -> Any:
+    """A view of ``buf`` whose element ``x`` is the ``dtype`` value at byte offset ``x``
+    (stride 1 byte, unaligned): gathering fields at arbitrary offsets is one indexing op."""
     import numpy as np
 
-    return u8[starts[:, None] + np.arange(width, dtype=np.int64)]
+    dt = np.dtype(dtype)
+    n = len(buf) - dt.itemsize + 1
+    return np.ndarray((max(n, 0),), dtype=dt, buffer=buf, strides=(1,)) if n > 0 else np.zeros(0, dt)
+
+
+def _words(ranges: Sequence[tuple[int, int]]) -> list[tuple[str, Any]]:
+    """``(dtype, relative offsets)`` covering every byte of ``ranges`` with few wide reads
+    (8-byte words, the last one overlapping; 4/2/1-byte reads for short ranges)."""
+    import numpy as np
+
+    out: dict[str, list[int]] = {}
+    for a, b in ranges:
+        n = b - a
+        for width, dt in ((8, '<u8'), (4, '<u4'), (2, '<u2'), (1, 'u1')):
+            if n >= width:
+                offs = list(range(a, b - width + 1, width))
+                if offs[-1] != b - width:
+                    offs.append(b - width)
+                out.setdefault(dt, []).extend(offs)
+                break
+    return [(dt, np.asarray(v, dtype=np.int64)) for dt, v in out.items()]
 
 
 def _fast_batch(items: Sequence[tuple[Any, dict[int, Any] | None]], schemas: dict[int, _SchemaRec],
@@ -1147,9 +1169,9 @@ def _fast_batch(items: Sequence[tuple[Any, dict[int, Any] | None]], schemas: dic
 
     if any(index is None for _, index in items):
         return None
-    parts = [bytes(r) for r, _ in items]
+    parts = [r for r, _ in items]         # bytes, or views of the map (uncompressed chunks)
     bounds = np.cumsum([0] + [len(p) for p in parts])
-    records = parts[0] if len(parts) == 1 else b''.join(parts)
+    records = bytes(parts[0]) if len(parts) == 1 else b''.join(parts)   # one copy
     u8 = np.frombuffer(records, dtype=np.uint8)
     size = len(u8)
     cid_l, log_l, off_l = [], [], []
@@ -1163,16 +1185,15 @@ def _fast_batch(items: Sequence[tuple[Any, dict[int, Any] | None]], schemas: dic
     offs, cids, logs = offs[order], cids[order], logs[order]
     if not len(offs) or offs[0] < 0 or offs[-1] + 31 > size or np.any(u8[offs] != OP_MESSAGE):
         return None
-    lens = np.ascontiguousarray(_gather(u8, offs + 1, 8)).view('<u8').ravel().astype(np.int64)
+    u64 = _at(records, '<u8')
+    lens = u64[offs + 1].astype(np.int64)
     ends = offs + 9 + lens
     if ends[-1] > size or np.any(lens < 22):
         return None
     chunk_of = np.searchsorted(bounds, offs, side='right') - 1
     if np.any(np.searchsorted(bounds, ends - 1, side='right') - 1 != chunk_of):
         return None   # a record would cross a chunk boundary
-    head = np.ascontiguousarray(_gather(u8, offs + 9, 14))
-    if np.any(head[:, :2].copy().view('<u2').ravel() != cids) or \
-            np.any(head[:, 6:14].copy().view('<u8').ravel() != logs):
+    if np.any(_at(records, '<u2')[offs + 9] != cids) or np.any(u64[offs + 15] != logs):
         return None
     starts = np.concatenate(([0], ends))
     stops = np.concatenate((offs, [size]))
@@ -1216,6 +1237,11 @@ def _fast_batch(items: Sequence[tuple[Any, dict[int, Any] | None]], schemas: dic
             _fast_sample_blocks(records, u8, d0, d1, logs[sel], topic=ch.topic, found=found,
                                 inf_cache=inf_cache)
             continue
+        if checked:   # CRC-checked bytes are the writer's: one message per (channel, size) decoded
+            sizes, first = np.unique(d1 - d0, return_index=True)
+            todo = [int(i) for n, i in zip(sizes.tolist(), first.tolist(), strict=True)
+                    if (cid, n) not in layouts]
+            d0, d1 = d0[todo], d1[todo]
         for a, b in zip(d0.tolist(), d1.tolist(), strict=True):
             if checked and (cid, b - a) in layouts:
                 continue
@@ -1236,8 +1262,10 @@ def _fast_sample_blocks(records: Any, u8: Any, d0: Any, d1: Any, logs: Any, *, t
     """SampleBlock invariants of many messages at once (see :func:`_fast_batch`)."""
     import numpy as np
 
+    views = {dt: _at(records, dt) for dt in ('<u8', '<u4', '<u2', 'u1', '<f8')}
+
     def field(starts: Any, width: int, dtype: str) -> Any:
-        return np.ascontiguousarray(u8[starts[:, None] + np.arange(width)]).view(dtype).ravel()
+        return views[dtype][starts]
 
     isinf_by_residue = inf_cache     # byte residue -> float64 indexes of the batch that are inf
     lengths = d1 - d0
@@ -1253,8 +1281,10 @@ def _fast_sample_blocks(records: Any, u8: Any, d0: Any, d1: Any, logs: Any, *, t
                 raise _BadRecordError(f'{topic}: {why}')
             layout = _sample_block_layout(data0)
             starts = d0[todo]
-            cols = u8[starts[:, None] + layout['struct']]
-            same = np.all(cols == cols[0], axis=1)
+            same = np.ones(len(todo), dtype=bool)
+            for dt, rel in layout['words']:     # structure bytes equal to the representative's
+                cols = views[dt][starts[:, None] + rel]
+                same &= np.all(cols == cols[0], axis=1)
             group, todo = todo[same], todo[~same]
             g0 = d0[group]
             if np.any(field(g0 + 8, 4, '<u4') >= 1_000_000_000):
@@ -1297,8 +1327,10 @@ def _sample_block_layout(data: bytes) -> dict[str, Any]:
     rate = rate_rel + 4
     samples_rel = (rate_rel + 16 + 4 + 7) & ~7 if count else rate_rel + 20
     samples = samples_rel + 4
-    cols = np.concatenate((np.arange(0, 4), np.arange(12, rate), np.arange(rate + 16, samples)))
-    return {'struct': cols, 'rate': rate, 'samples': samples, 'count': count, 'sensor': sensor}
+    ranges = [(0, 4), (12, rate), (rate + 16, samples)]
+    cols = np.concatenate([np.arange(a, b) for a, b in ranges])
+    return {'struct': cols, 'words': _words([(a, b) for a, b in ranges if b > a]), 'rate': rate,
+            'samples': samples, 'count': count, 'sensor': sensor}
 
 
 def _check_blocks(blocks: dict[str, list[Any]], res: FileVerification) -> None:
