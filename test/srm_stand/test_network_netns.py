@@ -329,9 +329,11 @@ def _summary(path: Path) -> dict[str, object]:
     return {f: 'nan' if isinstance(v, float) and math.isnan(v) else v for f, v in values.items()}
 
 
-def test_full_graph_split_matches_one_host(lab3: Lab, tmp_path: Path) -> None:
+@pytest.mark.parametrize('tls', [False, True], ids=['udp', 'tls'])
+def test_full_graph_split_matches_one_host(lab3: Lab, tmp_path: Path, tls: bool) -> None:
     """Replay + recorder on the stand host, analysis + flight in the control room: the same
-    recorded counts and the same flight summary as the whole graph on one host (local mode)."""
+    recorded counts and the same flight summary as the whole graph on one host (local mode);
+    over UDP, and over TCP + TLS (``--tls``)."""
     if not BAG.exists():
         pytest.skip(f'{BAG} not generated')
     (a, b, _), (addr_a, _, _) = lab3.hosts, lab3.addrs
@@ -346,7 +348,12 @@ def test_full_graph_split_matches_one_host(lab3: Lab, tmp_path: Path) -> None:
     # split over two namespaces through the discovery server in A
     env = dict(os.environ)
     lab = ['--network', 'lab', '--discovery-server', f'{addr_a}:11811']
-    server = _discovery_server(a, addr_a, tmp_path / 'ds.log', env)
+    ks = None
+    if tls:
+        ks = _keystore(tmp_path / 'ks', [f'/srm/{n}' for n in ('replay', 'recorder', 'analysis', 'flight',
+                                                               'discovery_server')])
+        lab += ['--tls', str(ks)]
+    server = _discovery_server(a, addr_a, tmp_path / 'ds.log', env, tls=ks)
     control = stand = None
     try:
         time.sleep(1.0)
@@ -363,6 +370,8 @@ def test_full_graph_split_matches_one_host(lab3: Lab, tmp_path: Path) -> None:
             if launcher is not None:
                 launcher.stop()
         _stop([], server)
+    if tls:
+        assert 'TCP + TLS' in (tmp_path / 'ds.log').read_text()
     c_one, c_split = _counts(tmp_path / 'one'), _counts(tmp_path / 'split')
     for topic in _DETERMINISTIC:
         assert c_split.get(topic) == c_one.get(topic), (topic, c_split.get(topic), c_one.get(topic))
