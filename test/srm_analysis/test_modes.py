@@ -129,13 +129,36 @@ def test_dominant_mode_from_the_band_bins_only_equals_the_full_psd():
     for band, lobe in (((15.0, 1500.0), 2), ((0.0, 30.0), 3), ((9000.0, 10000.0), 0)):
         sl = mode_bins(stft.nbins, bin_spacing=stft.bin_spacing, band=band, lobe_bins=lobe)
         part = stft.psd_bins(frames, sl)
-        assert np.array_equal(part, full[:, sl])  # the same operations on the kept bins
+        # the window as a frequency-domain convolution on the kept bins: equal to rounding
+        np.testing.assert_allclose(part, full[:, sl], rtol=1e-10, atol=1e-14 * full.max())
         kw = {'bin_spacing': stft.bin_spacing, 'band': band, 'lobe_bins': lobe}
         got = dominant_mode(part, first_bin=sl.start, nbins=stft.nbins, **kw)
         ref = dominant_mode(full, **kw)
-        np.testing.assert_array_equal(got[0], ref[0])
-        np.testing.assert_array_equal(got[1], ref[1])
+        np.testing.assert_allclose(got[0], ref[0], rtol=1e-12)
+        np.testing.assert_allclose(got[1], ref[1], rtol=1e-9)
     with pytest.raises(ValueError, match=r'psd holds bins 4\.\.309, the band needs 2\.\.309'):
         dominant_mode(
             full[:, 4:310], first_bin=4, nbins=stft.nbins, bin_spacing=stft.bin_spacing, band=(15, 1500)
         )
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_mode_tracker_batches_give_the_sequential_tracks(seed):
+    """update_batch (any batch sizes) == update frame by frame: tracks, their sums and peaks."""
+    rng = np.random.default_rng(seed)
+    n = 3000
+    t = np.arange(n) * 0.05
+    # stable stretches (a mode drifting slowly), noise (jumping), invalid frames (NaN, weak)
+    f = np.where(rng.random(n) < 0.5, 260.0 + np.cumsum(rng.normal(0, 2.0, n)), rng.uniform(20, 1500, n))
+    f[rng.random(n) < 0.05] = np.nan
+    a = rng.lognormal(8.0, 1.0, n)
+    a[rng.random(n) < 0.03] = np.nan
+    seq = ModeTracker(tolerance=10.0, min_amplitude=1500.0, max_tracks=8)
+    for x in zip(t, f, a, strict=True):
+        seq.update(*x)
+    bat = ModeTracker(tolerance=10.0, min_amplitude=1500.0, max_tracks=8)
+    cuts = np.sort(rng.choice(np.arange(1, n), size=40, replace=False))
+    for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, n], strict=True):
+        bat.update_batch(t[lo:hi], f[lo:hi], a[lo:hi])
+    assert bat.tracks() == seq.tracks()
+    assert len(seq.tracks()) == 8

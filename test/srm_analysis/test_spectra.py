@@ -60,6 +60,17 @@ def test_streamed_frames_equal_shorttimefft(nperseg, hop_frac, detrend, window, 
     buf = FrameBuffer(nperseg, hop)
     psd = np.concatenate([stft.psd(v[0]) for chunk in _split(x, sizes) for _, v in buf.push(chunk[None])])
     assert np.max(np.abs(psd - np.abs(ref) ** 2) / (scale**2)) < 1e-9
+    # band-limited PSD (the offline analysis: cosine windows applied in the frequency domain)
+    lo, hi = 3, max(4, stft.nbins // 3)
+    buf = FrameBuffer(nperseg, hop)
+    band = [
+        stft.psd_bins(v[0], slice(lo, hi)).copy()
+        for chunk in _split(x, sizes)
+        for _, v in buf.push(chunk[None])
+    ]
+    if band:
+        got_b = np.concatenate(band)
+        assert np.max(np.abs(got_b - np.abs(ref[:, lo:hi]) ** 2) / (scale**2)) < 1e-9
 
 
 def test_psd_is_scipy_density_scaling():
@@ -127,4 +138,7 @@ def test_psd_does_not_depend_on_the_frames_memory_layout(detrend):
     a = stft.psd(view)
     b = stft.psd(np.ascontiguousarray(view))
     np.testing.assert_allclose(a, b, rtol=1e-12, atol=a.max() * 1e-15)
-    assert np.array_equal(stft.psd_bins(view, slice(3, 40)), a[:, 3:40])
+    # band-limited: the window applied in the frequency domain on those bins, equal to rounding
+    np.testing.assert_allclose(
+        stft.psd_bins(view, slice(3, 40)), a[:, 3:40], rtol=1e-10, atol=a.max() * 1e-15
+    )

@@ -328,6 +328,93 @@ class ModeTracker:
             self._current = _Track(t, t, frequency, 1, amplitude, frequency)
         self._last_f = frequency
 
+    def update_batch(self, t: np.ndarray, frequency: np.ndarray, amplitude: np.ndarray) -> None:
+        """:meth:`update` for each frame of arrays, in order, vectorised: the same tracks.
+
+        Runs of frames that extend one another are found at once; of the tracks a batch
+        closes, only the ``max_tracks`` strongest can be kept, so only they become objects.
+        """
+        t = np.asarray(t, dtype=np.float64)
+        f = np.asarray(frequency, dtype=np.float64)
+        a = np.asarray(amplitude, dtype=np.float64)
+        n = f.size
+        if n == 0:
+            return
+        with np.errstate(invalid='ignore'):
+            valid = np.isfinite(f) & (a >= self.min_amplitude)
+        prev_valid = np.empty(n, dtype=bool)
+        prev_valid[0] = self._current is not None
+        prev_valid[1:] = valid[:-1]
+        prev_f = np.empty(n)
+        prev_f[0] = self._last_f
+        prev_f[1:] = f[:-1]
+        with np.errstate(invalid='ignore'):
+            ext = valid & prev_valid & (np.abs(f - prev_f) <= self.tolerance)
+        starts = np.flatnonzero(valid & ~ext)
+        # run r: frames starts[r] .. ends[r] (the frames extending it follow it directly)
+        run_id = np.cumsum(valid & ~ext) - 1
+        if ext[0] and self._current is not None:  # the open track goes on
+            cont = int(np.argmin(ext)) if not ext.all() else n  # its frames: 0 .. cont - 1
+            cur = self._current
+            seg_a = a[:cont]
+            cur.end = float(t[cont - 1])
+            cur.freq_sum = float(np.cumsum(np.concatenate(([cur.freq_sum], f[:cont])))[-1])  # in order
+            cur.count += cont
+            j = int(np.argmax(seg_a))
+            if seg_a[j] > cur.peak_amplitude:
+                cur.peak_amplitude, cur.peak_frequency = float(seg_a[j]), float(f[j])
+        else:
+            cont = 0
+        if cont < n and self._current is not None:
+            self._close()
+        if starts.size:
+            # per run: last frame, frequency sum, count, first frame of the largest amplitude
+            member = valid.copy()
+            member[:cont] = False
+            idx = np.flatnonzero(member)
+            rid = run_id[idx]
+            last = np.zeros(starts.size, dtype=np.int64)
+            np.maximum.at(last, rid, idx)
+            fsum = np.bincount(rid, weights=f[idx], minlength=starts.size)
+            cnt = np.bincount(rid, minlength=starts.size)
+            order = np.lexsort((idx, -a[idx], rid))  # by run, amplitude desc, first frame
+            first_of_run = np.ones(order.size, dtype=bool)
+            first_of_run[1:] = rid[order][1:] != rid[order][:-1]
+            peak_i = idx[order[first_of_run]]
+            # the last run stays open if it reaches the last frame (no invalid frame after it)
+            open_last = bool(valid[-1]) and last[-1] == n - 1
+            closed = starts.size - (1 if open_last else 0)
+            strongest = np.argsort(-a[peak_i[:closed]], kind='stable')[: self.max_tracks]
+            for r in sorted(strongest.tolist()):
+                self._done.append(
+                    _Track(
+                        float(t[starts[r]]),
+                        float(t[last[r]]),
+                        float(fsum[r]),
+                        int(cnt[r]),
+                        float(a[peak_i[r]]),
+                        float(f[peak_i[r]]),
+                    )
+                )
+            if len(self._done) > 2 * self.max_tracks:
+                self._done.sort(key=lambda tr: -tr.peak_amplitude)
+                del self._done[self.max_tracks :]
+            if open_last:
+                r = starts.size - 1
+                self._current = _Track(
+                    float(t[starts[r]]),
+                    float(t[last[r]]),
+                    float(fsum[r]),
+                    int(cnt[r]),
+                    float(a[peak_i[r]]),
+                    float(f[peak_i[r]]),
+                )
+        elif cont < n:
+            self._current = None
+        lv = np.flatnonzero(valid)
+        if lv.size:
+            self._last_f = float(f[lv[-1]])
+
     def _close(self) -> None:
         if self._current is not None:
             self._done.append(self._current)

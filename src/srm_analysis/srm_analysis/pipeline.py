@@ -788,7 +788,8 @@ class _Sensor:
         mean = np.einsum('ij,j->i', raw[:, self.k_slice], self.kernel)  # no BLAS threads
         seg_a = bpf[:, self.a_slice]
         p2p = seg_a.max(axis=1) - seg_a.min(axis=1)
-        rms = np.sqrt(np.einsum('ij,ij->i', seg_a, seg_a) / seg_a.shape[1])
+        keep = self.owner.keep_statuses
+        rms = np.sqrt(np.einsum('ij,ij->i', seg_a, seg_a) / seg_a.shape[1]) if keep else None  # statuses only
         centre = self.seg_start + (first_frame + np.arange(k)) * cfg.hop + n // 2
         t = centre / fs
         t_mean = t + self.mean_offset
@@ -871,11 +872,7 @@ class _Sensor:
             jd = int(np.argmax(da))
             if np.isfinite(da[jd]) and not da[jd] <= abs(self.max_dc[0]):
                 self.max_dc = (float(dc_rel[jd]), float(dc[jd]), float(t[jd]))
-            track = self.tracker.update  # a few float operations per armed frame
-            for tj, fj, aj in zip(
-                t[armed_a].tolist(), freq[armed_a].tolist(), amp[armed_a].tolist(), strict=True
-            ):
-                track(tj, fj, aj)
+            self.tracker.update_batch(t[armed_a], freq[armed_a], amp[armed_a])
         if self.owner.keep_statuses:
             keep_psd = self.owner.keep_psd
             bin_spacing = self.stft.bin_spacing
@@ -892,7 +889,7 @@ class _Sensor:
                     amp.tolist(),
                     ratio.tolist(),
                     p2p.tolist(),
-                    rms.tolist(),
+                    rms.tolist(),  # type: ignore[union-attr]
                     mean.tolist(),
                     p_ref.tolist(),
                     dc.tolist(),

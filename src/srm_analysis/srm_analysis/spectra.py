@@ -101,6 +101,27 @@ def make_window(name: str, nperseg: int) -> np.ndarray:
     return np.asarray(win, dtype=np.float64)
 
 
+def _cosine_taps(window: np.ndarray, max_taps: int = 4) -> np.ndarray | None:
+    """``c_0 .. c_M`` of a symmetric periodic cosine-sum window (``w[j] = c_0 + 2 sum_m c_m
+    cos(2 pi m j / n)``, ``M <= max_taps``), or None for any other window."""
+    n = window.size
+    c = np.fft.fft(window) / n
+    if n < 4 * max_taps + 4:
+        return None
+    tol = 1e-13 * float(np.abs(window).max())
+    for m_top in range(max_taps + 1):
+        taps = c[: m_top + 1]
+        if np.abs(taps.imag).max() > tol or np.abs(c[n - m_top : n][::-1] - taps[1:]).max(initial=0.0) > tol:
+            return None
+        j = np.arange(n)
+        w = taps[0].real + 2.0 * sum(
+            (taps[m].real * np.cos(2 * np.pi * m * j / n) for m in range(1, m_top + 1)), np.zeros(n)
+        )
+        if np.abs(w - window).max() <= tol:
+            return np.ascontiguousarray(taps.real)
+    return None
+
+
 def windows(a: np.ndarray, width: int, step: int) -> np.ndarray:
     """Read-only view ``(count, width)`` of the windows of 1-D ``a`` starting every ``step``.
 
@@ -276,6 +297,14 @@ class StreamingSTFT:
         self._ramp_ss = float(np.sum(ramp * ramp))
         # the ramp is removed after the FFT: its windowed spectrum (unscaled, unphased)
         self._ramp_spec = np.fft.rfft(self.window * ramp)
+        # A cosine-sum window (Hann, Hamming, Blackman, boxcar: w[j] = sum_m c_m e^(2 pi i m j / n)
+        # with c_m = c_-m real, |m| <= M) multiplies in the time domain what a (2M+1)-tap
+        # convolution does in the frequency domain: FFT(w x)[k] = sum_m c_m FFT(x)[k - m]. The
+        # band-limited PSD (psd_bins with bins) applies it to the bins it needs only.
+        self._taps = _cosine_taps(self.window)
+        # frames per FFT batch of the band-limited PSD: detrend, FFT and bins of a batch stay in
+        # the core's L2 cache (256 KB of samples); long frames in one batch (no gain from cutting)
+        self._group = max(1, 32768 // n) if n <= 8192 else 1 << 30
 
     def frequencies(self) -> np.ndarray:
         """Bin frequencies, Hz."""
@@ -314,6 +343,12 @@ class StreamingSTFT:
         FFT, times the spectrum of the windowed ramp. Both come from :meth:`_trend`.
         """
         k, n = frames.shape
+        if bins is not None and self.config.detrend is not None and self._taps is not None:
+            taps = self._taps
+            nb = len(range(*bins.indices(self.nbins)))
+            lo, hi = bins.start - (len(taps) - 1), bins.stop + (len(taps) - 1)
+            if bins.step in (None, 1) and lo >= 0 and hi <= self.nbins and nb > 0:
+                return self._psd_band(frames, bins.start, nb, taps)
         if self._work is None or self._work.shape[0] < k:
             # Work buffers reused across calls: a fresh multi-MB array per batch costs page
             # faults comparable to the FFT itself.
@@ -342,6 +377,43 @@ class StreamingSTFT:
         np.multiply(sp.imag, sp.imag, out=sq)
         out += sq
         out *= self._psd_scale[sl]
+        return out
+
+    def _psd_band(self, frames: np.ndarray, b0: int, nb: int, taps: np.ndarray) -> np.ndarray:
+        """PSD of bins ``b0 .. b0 + nb - 1``: mean removed before the FFT, the window applied as
+        the taps' convolution on those bins, the slope removed after (see :meth:`psd_bins`).
+
+        Equal to the time-domain path to rounding (relative 1e-15 of the frame's largest bin).
+        """
+        k, n = frames.shape
+        g = min(k, self._group)
+        if self._work is None or self._work.shape[0] < g or self._out is None or self._out.shape[0] < k:
+            self._work = np.empty((max(g, k if self._work is None else self._work.shape[0]), n))
+            self._spec = np.empty((self._work.shape[0], self.nbins), dtype=np.complex128)
+            self._out = np.empty((max(k, self._work.shape[0]), self.nbins))
+            self._out2 = np.empty_like(self._out)
+        assert self._spec is not None and self._out2 is not None
+        mean, slope = self._trend(frames)
+        m = len(taps) - 1
+        out = self._out[:k, :nb]
+        sq = self._out2[:g, :nb]
+        ramp = self._ramp_spec[b0 : b0 + nb] if slope is not None else None
+        scale = self._psd_scale[b0 : b0 + nb]
+        for a in range(0, k, g):
+            e = min(k, a + g)
+            tmp = self._work[: e - a]
+            np.subtract(frames[a:e], mean[a:e, None], out=tmp)
+            x = np.fft.rfft(tmp, axis=-1, out=self._spec[: e - a])
+            sp = x[:, b0 : b0 + nb] * taps[0]
+            for j in range(1, m + 1):
+                sp += taps[j] * (x[:, b0 - j : b0 - j + nb] + x[:, b0 + j : b0 + j + nb])
+            if ramp is not None:
+                sp -= slope[a:e, None] * ramp
+            o = out[a:e]
+            np.multiply(sp.real, sp.real, out=o)
+            np.multiply(sp.imag, sp.imag, out=sq[: e - a])
+            o += sq[: e - a]
+            o *= scale
         return out
 
     def _trend(self, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
