@@ -207,7 +207,7 @@ load_propellant_response.cache_clear = _load_cached.cache_clear  # type: ignore[
 def _positive(value: ArrayLike, what: str) -> NDArray[np.float64]:
     """``value`` as a float array; ResponseInputError naming ``what`` unless positive and finite."""
     arr = np.asarray(value, dtype=np.float64)
-    if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
+    if arr.size and not (arr.min() > 0.0 and arr.max() < math.inf):  # NaN fails both
         raise ResponseInputError(f'{what} must be positive and finite, got {float(arr.flat[0])!r}')
     return arr
 

@@ -21,6 +21,7 @@ positive real part adds energy to an acoustic wave (pressure-coupled driving).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,7 +49,8 @@ __all__ = [
 
 def _positive(name: str, value: ArrayLike) -> NDArray[np.float64]:
     arr = np.asarray(value, dtype=np.float64)
-    if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
+    # min/max instead of isfinite/all/any: called ~10 times per live status hop
+    if arr.size and not (arr.min() > 0.0 and arr.max() < math.inf):  # NaN fails both
         raise ResponseInputError(f'{name} must be positive and finite, got {_show(arr)}')
     return arr
 
