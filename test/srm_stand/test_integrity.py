@@ -7,9 +7,9 @@ random bytes, a cut, a duplicated range, a deleted metadata.yaml. Each case chec
 * ``verify_bag`` flags every damaged bag and no intact one;
 * the reader ``srm analyze`` uses (``bag_io.iter_blocks``) either refuses with a BagError
   or returns exactly the blocks of the intact bag (never data from damaged bytes);
-* so do ``srm fly``'s thrust loader and ``srm import``'s bag reader; with
-  ``--skip-damaged`` they return only intact samples (gaps where the damage was) and list
-  the damaged spans;
+* so do ``srm fly``'s thrust loader, ``srm import``'s bag reader and ``srm play``'s
+  ReplayBag; with ``--skip-damaged`` they return only intact samples (gaps where the
+  damage was) and list the damaged spans;
 * ``recover_bag`` keeps every intact message (independently located with the ``mcap``
   library and a record walk written here), adds none that was not recorded, keeps the
   original as ``.orig`` and leaves a bag that verifies.
@@ -272,6 +272,34 @@ def _check_fly_and_import(case: Path, src: Path, where: str) -> None:
     else:
         _same_samples({c.sensor_id: c for c in channels}, ref_channels, where)
         assert bool(spans) == any(c.gaps for c in channels) or spans, where
+    _check_replay(case, src, where)
+
+
+def _replayed(bag: Path, **kwargs: object) -> Counter:
+    from srm_stand.replay import ReplayBag
+
+    with ReplayBag(bag, **kwargs) as replay:
+        return Counter((m.topic, m.log_ns, m.raw) for m in replay.messages())
+
+
+def _check_replay(case: Path, src: Path, where: str) -> None:
+    """``srm play`` (ReplayBag): refuses, or plays exactly the intact bag; with skip_damaged
+    plays nothing that was not recorded."""
+    from srm_stand.errors import ReplayError
+
+    every = _replayed(src)
+    try:
+        got = _replayed(case)
+    except ReplayError as exc:
+        _one_line_with_fix(str(exc), case, where)
+    else:
+        assert got == every, f'replay played data from damaged bytes: {where}'
+    try:
+        got = _replayed(case, skip_damaged=True)
+    except ReplayError as exc:
+        assert 'srm record --recover' in str(exc), (where, str(exc))
+    else:
+        assert not got - every, f'replay (skip_damaged) played data from damaged bytes: {where}'
 
 
 # --------------------------------------------------------------------------- the fault-injection set
@@ -506,7 +534,8 @@ def test_commands_on_a_damaged_bag_one_line_no_traceback(bags: dict[str, Path], 
     data[300_000:304_096] = np.random.default_rng(5).bytes(4096)     # the issue's 4 KiB of random bytes
     f.write_bytes(bytes(data))
     for args in (('analyze', str(case)), ('report', str(case), '-o', str(tmp_path / 'rep'), '-q'),
-                 ('fly', '--thrust', str(case), '--elevation', '45')):
+                 ('fly', '--thrust', str(case), '--elevation', '45'),
+                 ('import', str(case), '-o', str(tmp_path / 'imported'))):
         res = _srm(*args)
         assert res.returncode == 1, (args, res.stderr)
         assert 'Traceback' not in res.stderr
@@ -523,9 +552,100 @@ def test_commands_on_a_damaged_bag_one_line_no_traceback(bags: dict[str, Path], 
     assert damaged and damaged[0]['reason'] == 'chunk CRC mismatch' and damaged[0]['offset'] <= 300_000
     res = _srm('info', str(bags['shipped']))
     assert res.returncode == 0 and "not verified" in res.stdout and 'srm verify' in res.stdout
+    assert not (tmp_path / 'imported').exists()           # a refused import leaves nothing behind
+    res = _srm('fly', '--thrust', str(case), '--elevation', '45', '--skip-damaged')
+    assert res.returncode == 3 and 'Traceback' not in res.stderr, res.stderr    # flown, INCOMPLETE
+    assert 'INCOMPLETE: damaged thrust data inside the burn' in res.stdout
+    assert 'DAMAGED, skipped: record time' in res.stdout and 'chunk CRC mismatch' in res.stdout
     res = _srm('record', '--recover', str(case))
     assert res.returncode == 0 and 'original kept as' in res.stdout and 'Traceback' not in res.stderr
     assert _srm('verify', str(case)).returncode == 0
+
+
+def _zero_chunk(src: Path, dst: Path, k: int) -> dict:
+    """A copy of ``src`` with 64 zero bytes inside its k-th chunk; returns that chunk."""
+    shutil.copytree(src, dst)
+    f = _mcap(dst)
+    data = bytearray(f.read_bytes())
+    chunk = _walk(bytes(data))[k]
+    o = (chunk['offset'] + chunk['end']) // 2
+    data[o:o + 64] = bytes(64)
+    f.write_bytes(bytes(data))
+    return chunk
+
+
+def test_fly_skip_damaged_inside_and_outside_the_burn(bags: dict[str, Path], tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    """Damage inside the burn: flown with the hole bridged, INCOMPLETE (exit 3), the bridged
+    impulse stated. Damage after burnout (the shipped firing burns until 1.6 s; its last chunk
+    holds 1.75-1.83 s): the thrust curve is the intact one, the flight complete (exit 0)."""
+    import json
+
+    from srm_flight.cli import main as fly_main
+
+    assert fly_main(['--thrust', str(bags['shipped']), '--elevation', '45', '--json']) == 0
+    intact = json.loads(capsys.readouterr().out)['summary']['range_m']
+    inside, outside = tmp_path / 'in', tmp_path / 'out'
+    _zero_chunk(bags['shipped'], inside, 3)
+    _zero_chunk(bags['shipped'], outside, -1)
+    assert fly_main(['--thrust', str(inside), '--elevation', '45', '--json', '--skip-damaged']) == 3
+    doc = json.loads(capsys.readouterr().out)
+    dmg = doc['damaged']
+    assert dmg['complete'] is False and len(dmg['spans']) == 1 and 'chunk CRC mismatch' in dmg['spans'][0]
+    assert 0.2 <= dmg['bridged_s'] <= 0.26                       # one 0.25 s chunk of the burn
+    impulse = doc['summary']['total_impulse_Ns']
+    assert 0 < dmg['bridged_impulse_Ns'] < 0.5 * impulse
+    assert doc['summary']['range_m'] != intact                    # an estimate, said to be one
+    assert fly_main(['--thrust', str(outside), '--elevation', '45', '--json', '--skip-damaged']) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc['damaged']['complete'] is True and doc['damaged']['bridged_s'] == 0.0
+    assert doc['summary']['range_m'] == intact
+    assert fly_main(['--thrust', str(outside), '--elevation', '45', '--skip-damaged']) == 0
+    assert 'damaged data outside the burn skipped' in capsys.readouterr().out
+    assert fly_main(['--thrust', str(outside), '--elevation', '45']) == 1     # without it: refused
+    assert "'srm record --recover" in capsys.readouterr().err
+
+
+def test_import_skip_damaged_writes_the_gap_and_says_so(bags: dict[str, Path], tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    from srm_stand.daq_import import main as import_main
+
+    case = tmp_path / 'src'
+    _zero_chunk(bags['recorder_zstd'], case, 2)
+    out = tmp_path / 'imported'
+    assert import_main([str(case), '-o', str(out), '-q']) == 1
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'damaged data at record time' in err and not out.exists()
+    assert import_main([str(case), '-o', str(out), '-q', '--skip-damaged']) == 0
+    text = capsys.readouterr().out
+    assert 'DAMAGED, skipped (a gap in the output): record time' in text and f'wrote {out}' in text
+    assert verify_bag(out).ok                       # the output itself is intact: the gap is a gap
+    got = bag_io.read_channels(out)
+    ref = bag_io.read_channels(bags['recorder_zstd'])
+    for sid in ('p_head', 'thrust'):
+        (gap,) = got[sid].gaps                      # the damaged chunk, as a jump in first_index
+        assert gap[1] > 0 and len(got[sid].samples) == len(ref[sid].samples)
+    info = bag_io.read_firing_info(out)
+    assert info is not None and 'damaged, skipped as gaps: record time' in info.description
+
+
+def test_replay_refuses_damage_or_plays_around_it(bags: dict[str, Path], tmp_path: Path) -> None:
+    from srm_stand.errors import ReplayError
+    from srm_stand.replay import ReplayBag
+
+    case = tmp_path / 'r'
+    chunk = _zero_chunk(bags['shipped'], case, 2)
+    with pytest.raises(ReplayError, match=rf"{case}: damaged data at record time .*bytes {chunk['offset']}-"
+                       rf"{chunk['end']} .*chunk CRC mismatch.*--skip-damaged"):
+        ReplayBag(case)
+    with ReplayBag(bags['shipped']) as intact:
+        every = Counter((m.topic, m.log_ns, m.raw) for m in intact.messages())
+    with ReplayBag(case, skip_damaged=True) as replay:
+        got = Counter((m.topic, m.log_ns, m.raw) for m in replay.messages())
+        (span,) = replay.damaged
+    assert not got - every                                       # nothing that was not recorded
+    assert sum((every - got).values()) == len(chunk['messages'])  # exactly the damaged chunk skipped
+    assert span.offset == chunk['offset']
 
 
 @pytest.mark.parametrize(('value', 'ok'), [(np.nan, True), (np.inf, False), (-np.inf, False)])
