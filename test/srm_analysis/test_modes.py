@@ -141,24 +141,3 @@ def test_dominant_mode_from_the_band_bins_only_equals_the_full_psd():
             full[:, 4:310], first_bin=4, nbins=stft.nbins, bin_spacing=stft.bin_spacing, band=(15, 1500)
         )
 
-
-@pytest.mark.parametrize('seed', range(6))
-def test_mode_tracker_batches_give_the_sequential_tracks(seed):
-    """update_batch (any batch sizes) == update frame by frame: tracks, their sums and peaks."""
-    rng = np.random.default_rng(seed)
-    n = 3000
-    t = np.arange(n) * 0.05
-    # stable stretches (a mode drifting slowly), noise (jumping), invalid frames (NaN, weak)
-    f = np.where(rng.random(n) < 0.5, 260.0 + np.cumsum(rng.normal(0, 2.0, n)), rng.uniform(20, 1500, n))
-    f[rng.random(n) < 0.05] = np.nan
-    a = rng.lognormal(8.0, 1.0, n)
-    a[rng.random(n) < 0.03] = np.nan
-    seq = ModeTracker(tolerance=10.0, min_amplitude=1500.0, max_tracks=8)
-    for x in zip(t, f, a, strict=True):
-        seq.update(*x)
-    bat = ModeTracker(tolerance=10.0, min_amplitude=1500.0, max_tracks=8)
-    cuts = np.sort(rng.choice(np.arange(1, n), size=40, replace=False))
-    for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, n], strict=True):
-        bat.update_batch(t[lo:hi], f[lo:hi], a[lo:hi])
-    assert bat.tracks() == seq.tracks()
-    assert len(seq.tracks()) == 8

@@ -581,7 +581,7 @@ class _Sensor:
         qm = max(1, int(hist.fs // 2000))
         m = x.size // qm * qm
         if m >= 2 * qm:
-            xm = x[:m].reshape(-1, qm).mean(axis=1)
+            xm = np.einsum('ij->i', x[:m].reshape(-1, qm)) / qm
             tm = (np.arange(xm.size) * qm + (qm - 1) / 2.0) / hist.fs
             mean = np.interp(
                 np.arange(x.size) / hist.fs, tm, smooth_series(xm, sigma=cfg.smoothing_sigma, fs=hist.fs / qm)
@@ -872,7 +872,11 @@ class _Sensor:
             jd = int(np.argmax(da))
             if np.isfinite(da[jd]) and not da[jd] <= abs(self.max_dc[0]):
                 self.max_dc = (float(dc_rel[jd]), float(dc[jd]), float(t[jd]))
-            self.tracker.update_batch(t[armed_a], freq[armed_a], amp[armed_a])
+            track = self.tracker.update  # a few float operations per armed frame
+            for tj, fj, aj in zip(
+                t[armed_a].tolist(), freq[armed_a].tolist(), amp[armed_a].tolist(), strict=True
+            ):
+                track(tj, fj, aj)
         if self.owner.keep_statuses:
             keep_psd = self.owner.keep_psd
             bin_spacing = self.stft.bin_spacing

@@ -71,7 +71,11 @@ def smooth_series(x: np.ndarray, *, sigma: float, fs: float) -> np.ndarray:
     """Centred Gaussian kernel smoothing of a whole series (edges renormalised), same length."""
     w = kernel_weights(sigma=sigma, fs=fs, mode='centred')
     num = scipy.signal.oaconvolve(x, w, mode='same')
-    den = scipy.signal.oaconvolve(np.ones_like(x), w, mode='same')
+    # the weights inside the series at each sample (1 away from the edges): partial sums of w
+    h = w.size // 2
+    i = np.arange(x.size)
+    c = np.concatenate(([0.0], np.cumsum(w)))
+    den = c[np.minimum(i + h, 2 * h) + 1] - c[np.maximum(h + i - x.size + 1, 0)]
     return num / den
 
 
