@@ -124,6 +124,27 @@ def test_fatal_errors(tmp_path: Path, capsys):
         main([str(tmp_path), '-o', str(tmp_path / 'o'), '--workers', '2', '--dask', 'local:2'])
 
 
+def test_ranges_are_those_of_srm_fly(tree: dict[str, Path], monkeypatch):
+    """The batched flights (two tasks of FLIGHT_CHUNK firings here) give srm fly's ranges."""
+    import warnings
+
+    from srm_analysis import campaign
+    from srm_flight.cli import fly
+
+    monkeypatch.setattr(campaign, 'FLIGHT_CHUNK', 2)
+    rows = run_campaign(discover_bags([tree['root']]), workers=2)  # default: 45 and 20 deg
+    ok = [r for r in rows if r['status'] == 'ok']
+    assert len(ok) == 3
+    for r in ok:
+        for el in (45.0, 20.0):
+            with warnings.catch_warnings():
+                warnings.simplefilter('ignore')
+                want = fly(r['bag'], el).summary.contract()['range_m']
+            assert abs(r[f'range_{el:g}deg'] / want - 1.0) < 1e-9, (r['bag'], el)
+    bad = [r for r in rows if r['status'] != 'ok']
+    assert len(bad) == 1 and 'range_45deg' not in bad[0]
+
+
 @pytest.mark.slow
 def test_dask_local_cluster_gives_the_local_result(tree: dict[str, Path]):
     # the process pool of the same tasks is what test_command_end_to_end runs (all cores)

@@ -37,10 +37,17 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from pathlib import Path
 from typing import Any
 
-from srm_analysis.campaign_firing import STANDARD_ELEVATIONS, STATUS_OK, summarise_firing
+from srm_analysis.campaign_firing import (
+    STANDARD_ELEVATIONS,
+    STATUS_OK,
+    apply_ranges,
+    flight_ranges,
+    summarise_firing,
+)
 from srm_analysis.errors import AnalysisError
 
 __all__ = [
+    'FLIGHT_CHUNK',
     'CampaignError',
     'discover_bags',
     'main',
@@ -50,6 +57,10 @@ __all__ = [
 ]
 
 EXIT_OK, EXIT_FATAL, EXIT_PARTIAL = 0, 1, 3
+#: Firings per flight task: their ranges at every elevation in one batched integration
+#: (:func:`srm_flight.ranges.fly_ranges`; the batch's cost per step hardly grows with its
+#: width). Fixed, so the tasks, hence the rows, are the same whoever runs them.
+FLIGHT_CHUNK = 50
 
 
 class CampaignError(AnalysisError):
@@ -243,12 +254,15 @@ class _Runner:
         *,
         desc: str,
         progress: bool,
+        size: Callable[[Any], int] | None = None,
     ) -> Iterator[tuple[Any, Any]]:
+        """(item, ``func(item, **kwargs)``) as they finish; ``size``: firings of an item (bar)."""
         bar = None
+        size = size or (lambda _item: 1)
         if progress and items:
             from tqdm import tqdm
 
-            bar = tqdm(total=len(items), desc=desc, unit='firing', file=sys.stderr)
+            bar = tqdm(total=sum(size(i) for i in items), desc=desc, unit='firing', file=sys.stderr)
         try:
             if self.client is not None:
                 gen = _dask_map(self.client, func, items, kwargs)
@@ -256,7 +270,7 @@ class _Runner:
                 gen = _local_map(func, items, kwargs, min(self.workers, max(1, len(items))))
             for pair in gen:
                 if bar is not None:
-                    bar.update(1)
+                    bar.update(size(pair[0]))
                 yield pair
         finally:
             if bar is not None:
@@ -284,21 +298,49 @@ def run_campaign(
     progress: bool = False,
     runner: _Runner | None = None,
 ) -> list[dict[str, Any]]:
-    """Rows of :func:`summarise_firing` for every bag (sorted by bag path).
+    """Rows of :func:`summarise_firing` for every bag (sorted by bag path), with flight ranges.
 
     ``workers``: local processes (0: all cores, 1: in this process); ``dask``: a scheduler
     address or ``local:N``; ``options``: keywords of :func:`summarise_firing`.
+    Two passes over the same workers: one task per firing (verification, analysis, the row),
+    then the flight ranges at ``options['elevations']`` (default 45 and 20 deg; ``()``: none)
+    of the usable firings, :data:`FLIGHT_CHUNK` per task in one batched integration
+    (:func:`~srm_analysis.campaign_firing.flight_ranges`), in bag order.
     """
     items = [str(b) for b in bags]
+    opts = dict(options or {})
+    elevations = tuple(opts.pop('elevations', STANDARD_ELEVATIONS))
+    opts['elevations'] = ()
     own = runner is None
     run = runner or _Runner(workers=workers, dask=dask)
     try:
-        rows = {item: row for item, row in run.map(summarise_firing, items, options or {}, desc='firings',
-                                                      progress=progress)}
+        done = {
+            item: row
+            for item, row in run.map(summarise_firing, items, opts, desc='firings', progress=progress)
+        }
+        rows = [done[i] for i in sorted(done)]
+        if elevations:
+            _fly_rows(rows, elevations, run, progress=progress)
     finally:
         if own:
             run.close()
-    return [rows[i] for i in sorted(rows)]
+    return rows
+
+
+def _fly_rows(
+    rows: list[dict[str, Any]], elevations: tuple[float, ...], run: _Runner, *, progress: bool
+) -> None:
+    """Flight ranges of the usable rows, :data:`FLIGHT_CHUNK` firings per task (in place)."""
+    usable = [r for r in rows if r.get('status') == STATUS_OK]
+    chunks = [
+        tuple(r['bag'] for r in usable[a : a + FLIGHT_CHUNK]) for a in range(0, len(usable), FLIGHT_CHUNK)
+    ]
+    by_bag = {r['bag']: r for r in usable}
+    for chunk, parts in run.map(
+        flight_ranges, chunks, {'elevations': elevations}, desc='flights', progress=progress, size=len
+    ):
+        for bag, part in zip(chunk, parts, strict=True):
+            apply_ranges(by_bag[bag], part)
 
 
 def _report_task(job: tuple[str, str], *, elevation: float | None) -> tuple[str, str]:
@@ -438,8 +480,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     bad = [r for r in rows if r['status'] != STATUS_OK or r.get('verify') not in ('ok', 'partial', '')]
     for r in bad:
         why = r['reason'] or r.get('verify_detail', '')
-        print(f'srm campaign: {r["bag"]}: {r["status"] if r["status"] != STATUS_OK else r["verify"]}: {why}',
-              file=sys.stderr)
+        print(
+            f'srm campaign: {r["bag"]}: {r["status"] if r["status"] != STATUS_OK else r["verify"]}: {why}',
+            file=sys.stderr,
+        )
     print(page)
     if bad:
         print(f'srm campaign: {len(bad)} of {len(rows)} firing(s) listed as not usable', file=sys.stderr)

@@ -31,7 +31,9 @@ Quantities (t = 0 at the first pressure sample):
   end, peak amplitude ratio, peak and median frequency, nearest axial mode, DC shift and
   whatever else the analysis gives an event);
 * **flight range** ``range_<el>deg`` (m) at the standard elevations (45 and 20 deg, as the
-  paper's Figs. 25-26) from the recorded thrust (:func:`srm_flight.cli.fly`, rocket r127).
+  paper's Figs. 25-26) from the recorded thrust (:func:`srm_flight.ranges.fly_ranges`: the
+  thrust and flight of ``srm fly --thrust BAG --elevation E``, rocket r127, in the batch core;
+  ``srm campaign`` flies many firings per batch, :func:`flight_ranges`).
 
 Verification: :func:`srm_stand.integrity.verify_bag` (``srm verify``: every chunk CRC, record
 length and message decode) when srm_stand has it, then the whole bag is decoded (every
@@ -44,7 +46,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -60,7 +61,9 @@ __all__ = [
     'STANDARD_ELEVATIONS',
     'STATUS_OK',
     'action_time',
+    'apply_ranges',
     'firing_kn',
+    'flight_ranges',
     'plateau_pressure',
     'summarise_firing',
     'total_impulse',
@@ -195,7 +198,8 @@ def firing_kn(firing: Any) -> float:
         import yaml
 
         try:
-            doc = yaml.safe_load(firing.definition_yaml)
+            # libyaml when PyYAML has it (10x faster than the pure-Python loader, same result)
+            doc = yaml.load(firing.definition_yaml, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
             return _f(doc['motor']['nozzle']['kn_initial'])
         except (yaml.YAMLError, KeyError, TypeError):
             pass
@@ -519,19 +523,41 @@ def _summarise(
 
 
 def _flight(path: Path, row: dict[str, Any], elevations: tuple[float, ...]) -> None:
-    if not elevations:
-        return
+    if elevations:
+        apply_ranges(row, flight_ranges([str(path)], elevations=elevations)[0])
+
+
+def flight_ranges(bags: Sequence[str], *, elevations: Sequence[float]) -> list[dict[str, Any]]:
+    """Flight ranges of several firings in one batched integration (the campaign's flight task).
+
+    :func:`srm_flight.ranges.fly_ranges` (rocket r127, the thrust ``srm fly --thrust BAG``
+    flies, the batch core of ``srm fly dispersion``): for each bag ``{'range_<el>deg': m, ...,
+    'notes': [...]}`` (NaN and a note for a flight that cannot be flown). Never raises.
+    """
+    els = tuple(float(e) for e in elevations)
+    keys = [f'range_{el:g}deg' for el in els]
     try:
-        from srm_flight.cli import fly
+        from srm_flight.ranges import fly_ranges
     except ImportError:
-        row['notes'].append('srm_flight is not installed: no flight range')
-        return
-    for el in elevations:
-        key = f'range_{el:g}deg'
-        with warnings.catch_warnings():
-            warnings.simplefilter('ignore')
-            try:
-                row[key] = float(fly(str(path), el).summary.contract()['range_m'])
-            except Exception as exc:  # flight errors are one-line ValueErrors naming the input
-                row[key] = _NAN
-                row['notes'].append(f'no flight range at {el:g} deg: {exc}'.splitlines()[0])
+        return [{**dict.fromkeys(keys, _NAN), 'notes': ['srm_flight is not installed: no flight range']}
+                for _ in bags]
+    try:
+        results = fly_ranges(list(bags), els)
+    except Exception as exc:  # flight errors are one-line ValueErrors naming the input
+        text = f'{type(exc).__name__}: {exc}'.splitlines()[0]
+        return [{**dict.fromkeys(keys, _NAN), 'notes': [f'no flight range: {text}']} for _ in bags]
+    out = []
+    for res in results:
+        part: dict[str, Any] = {'notes': []}
+        for key, el, rng, err in zip(keys, els, res.range_m, res.errors, strict=True):
+            part[key] = rng
+            if err:
+                part['notes'].append(f'no flight range at {el:g} deg: {err}'.splitlines()[0])
+        out.append(part)
+    return out
+
+
+def apply_ranges(row: dict[str, Any], part: dict[str, Any]) -> None:
+    """Put a :func:`flight_ranges` result into the firing's row (ranges and notes)."""
+    row.update({k: v for k, v in part.items() if k != 'notes'})
+    row['notes'] = list(row.get('notes', [])) + list(part.get('notes', []))

@@ -15,10 +15,8 @@ the CSV of the plotted numbers, no script, no network. Files in ``OUT``:
 
 from __future__ import annotations
 
-import base64
 import csv
 import html
-import io
 import json
 import math
 import platform
@@ -30,6 +28,7 @@ import numpy as np
 
 from srm_analysis.campaign_fit import SensitivityFit, fit_sensitivity
 from srm_analysis.cli import jsonable
+from srm_analysis.report import PAGE_CSS, Figure, figure_html, note_html, save_figure
 
 __all__ = ['COLUMNS', 'events_text', 'flat_row', 'write_outputs']
 
@@ -69,13 +68,10 @@ COLUMNS = (
 _SKIP = {'events', 'notes', 'report_dir'}
 _COLOURS = ('#4a6fa5', '#d9534f', '#5cb85c', '#f0ad4e', '#6f42c1', '#17a2b8', '#6c757d', '#e83e8c')
 _MARKERS = {'STABLE': 'o', 'PERTURBED': 's', 'UNSTABLE': '^'}
-_CSS = """body{font-family:system-ui,sans-serif;max-width:1300px;margin:1em auto;padding:0 1em;color:#222}
-h1{font-size:1.5em}h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:1.6em}
-figure{margin:1em 0}img{max-width:100%;border:1px solid #eee}figcaption{font-size:.9em;color:#555}
-table{border-collapse:collapse;font-size:.82em;margin:.6em 0}td,th{border:1px solid #ccc;padding:2px 6px}
-th{background:#f3f3f3;text-align:left}td.num{text-align:right}
-.note{background:#fff7e0;border-left:4px solid #f2c744;padding:.4em .8em}
-.bad{background:#fdecea}.files{font-size:.85em;color:#555}"""
+# the run report's page conventions, a wider page and a few table classes
+_CSS = PAGE_CSS.replace('max-width:1200px', 'max-width:1300px') + (
+    'td.num{text-align:right}.bad{background:#fdecea}'
+)
 
 
 def events_text(events: Sequence[dict[str, Any]]) -> str:
@@ -179,18 +175,7 @@ def _write_sensitivity(fits: list[SensitivityFit], out: Path) -> None:
 
 
 def _save(fig: Any, out: Path, stem: str, header: Sequence[str], rows: Any) -> bytes:
-    import matplotlib.pyplot as plt
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format='png', dpi=90)
-    plt.close(fig)
-    data = buf.getvalue()
-    (out / f'{stem}.png').write_bytes(data)
-    with (out / f'{stem}.csv').open('w', newline='') as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        w.writerows(rows)
-    return data
+    return save_figure(fig, out, stem, header, rows, dpi=90)
 
 
 def _groups(rows: list[dict[str, Any]]) -> dict[tuple[str, str], list[dict[str, Any]]]:
@@ -291,16 +276,10 @@ def _fig_instability(rows: list[dict[str, Any]], out: Path) -> tuple[str, str, s
 
 
 def _img(stem: str, title: str, caption: str, png: bytes) -> str:
-    b64 = base64.b64encode(png).decode()
-    return (
-        f'<figure id="fig-{stem}"><img alt="{html.escape(title)}" src="data:image/png;base64,{b64}">'
-        f'<figcaption><b>{html.escape(title)}.</b> {html.escape(caption)} '
-        f'<span class="files">Files: {stem}.png, {stem}.csv</span></figcaption></figure>'
-    )
+    return figure_html(Figure(stem, title, caption, png))
 
 
-def _note(text: str) -> str:
-    return f'<p class="note">{html.escape(text)}</p>'
+_note = note_html
 
 
 def _ci(v: float, ci: float, scale: float = 1e3, fmt: str = '.4f') -> str:

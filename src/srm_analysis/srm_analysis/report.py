@@ -53,7 +53,18 @@ from srm_analysis.errors import AnalysisError, ReportError
 from srm_analysis.pipeline import AnalysisConfig
 from srm_stand import topics
 
-__all__ = ['RunData', 'find_runs', 'load_run', 'main', 'make_report']
+__all__ = [
+    'PAGE_CSS',
+    'Figure',
+    'RunData',
+    'figure_html',
+    'find_runs',
+    'load_run',
+    'main',
+    'make_report',
+    'note_html',
+    'save_figure',
+]
 
 STATUS_TOPIC = topics.ANALYSIS_STATUS.name
 EVENTS_TOPIC = topics.ANALYSIS_EVENTS.name
@@ -403,9 +414,11 @@ class Figure:
     png: bytes
 
 
-def _save(fig: Any, out: Path, stem: str, header: Sequence[str], rows: Any) -> bytes:
+def save_figure(fig: Any, out: Path, stem: str, header: Sequence[str], rows: Any, *, dpi: int = 100) -> bytes:
+    """Write ``fig`` to ``out/STEM.png`` (closed; its PNG bytes returned) and its data, ``header``
+    then ``rows``, to ``out/STEM.csv`` (the report's and the campaign page's figures)."""
     buf = io.BytesIO()
-    fig.savefig(buf, format='png', dpi=100)
+    fig.savefig(buf, format='png', dpi=dpi)
     import matplotlib.pyplot as plt
 
     plt.close(fig)
@@ -416,6 +429,9 @@ def _save(fig: Any, out: Path, stem: str, header: Sequence[str], rows: Any) -> b
         w.writerow(header)
         w.writerows(rows)
     return data
+
+
+_save = save_figure
 
 
 def _decimate(t: np.ndarray, *ys: np.ndarray, max_points: int = 20000) -> list[np.ndarray]:
@@ -918,6 +934,10 @@ def _img(fig: Figure) -> str:
 
 def _note(text: str) -> str:
     return f'<p class="note">{html.escape(text)}</p>'
+
+
+#: The page conventions the campaign page shares (srm_analysis.campaign_page).
+PAGE_CSS, figure_html, note_html = _CSS, _img, _note
 
 
 def _fmt(v: Any) -> str:

@@ -18,6 +18,10 @@ from srm_stand.errors import DataFileError
 
 __all__ = ['load_yaml', 'require', 'resolve', 'shipped']
 
+#: libyaml's safe loader when PyYAML has it (same documents, ~10x faster: motor and
+#: propellant files are read once per firing by srm campaign), else the pure-Python one.
+_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
 
 def shipped(kind: str, *, package: str = 'srm_stand') -> list[str]:
     """Names (stems) of the shipped data files of one kind, sorted."""
@@ -56,7 +60,7 @@ def load_yaml(kind: str, name_or_path: str | Path, *, package: str = 'srm_stand'
     """
     path = resolve(kind, name_or_path, package=package)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.load(path.read_text(), Loader=_LOADER)
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
         where = f':{mark.line + 1}' if mark is not None else ''
