@@ -6,8 +6,9 @@ with its own /dev/shm, so nothing crosses by shared memory), starts ``srm discov
 and the bench driver in A and the real ``srm_analysis.analysis_node`` in B; the driver
 publishes 10 ms SampleBlocks of 20 kHz pressure at live pace and, for every
 ``/analysis/status``, takes the time from publishing the block that completed the frame to
-receiving the verdict (both DDS hops, over UDP on the veth pair). The same is then measured
-on one host in the default local mode. Writes the ``network`` section of docs/benchmarks.md.
+receiving the verdict (both DDS hops, over UDP on the veth pair; then again over TCP + TLS,
+``--tls`` with a fresh keystore). The same is then measured on one host in the default local
+mode. Writes the ``network`` section of docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _report import machine_line, update_section
 
+from srm_stand import network, security
+
 FS = 20000.0
 BLOCK = 200
 N = 4096
@@ -39,14 +42,20 @@ def driver(seconds: float) -> int:
 
     configure_process()
     import rclpy
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    from srm_interfaces.msg import InstabilityStatus, SampleBlock
+    from srm_interfaces.msg import FiringInfo, InstabilityStatus, SampleBlock
 
     rclpy.init()
     node = rclpy.create_node('network_latency_bench')
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(SampleBlock, '/stand/pressure/block', qos)
+    # as a stand does (replay, acquisition): the analysis node waits up to firing_wait for it
+    firing_pub = node.create_publisher(FiringInfo, '/stand/firing', QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    firing = FiringInfo()
+    firing.motor, firing.scenario = 'sprm01', 'bench_network'
+    firing_pub.publish(firing)
     received: list[tuple[float, int, float]] = []
 
     def on_status(m: InstabilityStatus) -> None:
@@ -110,13 +119,18 @@ def _in_ns(ns: str | None, args: list[str], shm: Path | None, env: dict[str, str
 
 
 def measure(seconds: float, ns_a: str | None, ns_b: str | None, work: Path, env: dict[str, str]) -> dict:
+    """Latencies of one graph; with ``SRM_TLS`` in ``env`` the bench driver presents the enclave
+    ``/srm/replay`` and the analysis node ``/srm/analysis``."""
     py = sys.executable
+    env_a, env_b = dict(env), dict(env)
+    if env.get('SRM_TLS'):
+        env_a['SRM_ENCLAVE'], env_b['SRM_ENCLAVE'] = '/srm/replay', '/srm/analysis'
     analysis = _in_ns(ns_b, [py, '-m', 'srm_analysis.analysis_node', '--ros-args', '-p', 'idle_timeout:=0.0',
-                             '-p', 'reference:=none'], work / f'shm_{ns_b}', env,
+                             '-p', 'reference:=none'], work / f'shm_{ns_b}', env_b,
                       stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     try:
-        bench = _in_ns(ns_a, [py, __file__, '--driver', '--seconds', str(seconds)], work / f'shm_{ns_a}', env,
-                       stdout=subprocess.PIPE)
+        bench = _in_ns(ns_a, [py, __file__, '--driver', '--seconds', str(seconds)], work / f'shm_{ns_a}',
+                       env_a, stdout=subprocess.PIPE)
         out, _ = bench.communicate(timeout=seconds + 120)
     finally:
         analysis.send_signal(signal.SIGINT)
@@ -128,6 +142,7 @@ def measure(seconds: float, ns_a: str | None, ns_b: str | None, work: Path, env:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the three graphs and write the ``network`` section."""
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument('--seconds', type=float, default=20.0)
     parser.add_argument('--driver', action='store_true', help=argparse.SUPPRESS)
@@ -153,18 +168,26 @@ def main(argv: list[str] | None = None) -> int:
                 _ip('-n', ns, 'link', 'set', 'lo', 'up')
                 _ip('-n', ns, 'link', 'set', dev, 'up')
             lab_env = dict(os.environ, SRM_NETWORK='lab', SRM_DISCOVERY_SERVER=f'{ADDR_A}:11811')
-            server = _in_ns(a, [sys.executable, '-m', 'srm_stand.cli', 'discovery-server', '--listen',
-                                ADDR_A], work / f'shm_{a}', lab_env, stdout=subprocess.DEVNULL)
-            try:
-                time.sleep(1.0)
-                results['lab: two namespaces over veth (UDP)'] = measure(args.seconds, a, b, work, lab_env)
-            finally:
-                server.send_signal(signal.SIGINT)
-                server.wait(timeout=10)
+            ks = work / 'ks'
+            security.create_keystore(ks, domain=int(os.environ['ROS_DOMAIN_ID']))
+            for enclave in ('/srm/replay', '/srm/analysis', network.SERVER_ENCLAVE):
+                security.create_enclave(ks, enclave)
+            for name, env, extra in (('lab: two namespaces over veth (UDP)', lab_env, []),
+                                     ('lab --tls: two namespaces over veth (TCP + TLS)',
+                                      {**lab_env, 'SRM_TLS': str(ks)}, ['--tls', str(ks)])):
+                server = _in_ns(a, [sys.executable, '-m', 'srm_stand.cli', 'discovery-server', '--listen',
+                                    ADDR_A, *extra], work / f'shm_{a}', env, stdout=subprocess.DEVNULL)
+                try:
+                    time.sleep(1.0)
+                    results[name] = measure(args.seconds, a, b, work, env)
+                finally:
+                    server.send_signal(signal.SIGINT)
+                    server.wait(timeout=10)
         finally:
             subprocess.run(['ip', 'netns', 'del', a], check=False, capture_output=True)
             subprocess.run(['ip', 'netns', 'del', b], check=False, capture_output=True)
-        local_env = {k: v for k, v in os.environ.items() if k not in ('SRM_NETWORK', 'SRM_DISCOVERY_SERVER')}
+        local_env = {k: v for k, v in os.environ.items()
+                     if k not in ('SRM_NETWORK', 'SRM_DISCOVERY_SERVER', 'SRM_TLS')}
         results['local: one host (SHM + loopback)'] = measure(args.seconds, None, None, work, local_env)
     rows = []
     for name, res in results.items():
@@ -180,7 +203,11 @@ def main(argv: list[str] | None = None) -> int:
         'process; `srm_analysis.analysis_node` (defaults) in another process; latency = `/analysis/status` '
         'received by the bench - publication of the block that completed the frame (both DDS hops). '
         'Lab: bench + `srm discovery-server` in namespace A, analysis in namespace B, veth pair, each '
-        'namespace with its own /dev/shm. Local: both on this host in the default mode.', '',
+        'namespace with its own /dev/shm; `--tls`: the same over TCP + TLS with the certificates of a '
+        'fresh keystore (enclaves /srm/replay, /srm/analysis). Local: both on this host in the '
+        'default mode. Statuses: verdicts received of those the blocks make. The bench publishes '
+        '`/stand/firing` first, as a stand does (the analysis node holds blocks up to `firing_wait` '
+        'for it).', '',
         '| graph | statuses | median, ms | p99, ms | max, ms |', '|---|---|---|---|---|', *rows, '',
         'The medians compare the transports; p99 and max follow the CPU load of the run (other '
         'processes pre-empt the publisher, the analysis or the receiver), not the network mode.'])
