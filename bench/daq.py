@@ -189,6 +189,7 @@ def _send(
         'max_lag_s': max_lag,
         'end_lag_s': end_lag,
         'wall_s': time.monotonic() - start,
+        'start': start,
     }
 
 
@@ -256,6 +257,19 @@ class Probe:
             (m.sensor_id, m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.frame_index, time.time_ns())
         )
 
+    def wait_statuses(self, want: int, stall: float = 15.0, timeout: float = 900.0) -> None:
+        """Until ``want`` frame statuses arrived, or none for ``stall`` s, or ``timeout`` s."""
+        end, last, since = time.monotonic() + timeout, -1, time.monotonic()
+        while time.monotonic() < end:
+            n = sum(1 for r in self.rows if r[2] >= 0)
+            if n >= want:
+                return
+            if n != last:
+                last, since = n, time.monotonic()
+            elif time.monotonic() - since > stall:
+                return
+            time.sleep(0.2)
+
     def _spin(self) -> None:
         while not self._stop.is_set():
             self.ex.spin_once(timeout_sec=0.1)
@@ -267,6 +281,14 @@ class Probe:
         self.t.join(timeout=5)
         self.node.destroy_node()
         rclpy.try_shutdown()
+
+
+def _frames_expected(samples: int, fs: float) -> int:
+    """STFT frames of one channel of ``samples`` samples (default analysis settings)."""
+    from srm_analysis.pipeline import AnalysisConfig
+
+    cfg = AnalysisConfig().for_rate(fs)[0]
+    return max(0, (samples - cfg.window_length) // cfg.hop + 1)
 
 
 def _lookahead(fs: float) -> int:
@@ -347,8 +369,11 @@ def graph_run(seconds: float, out: Path, block: float = 0.01, frame: float = 0.0
         threading.Thread(target=sample, daemon=True).start()
         cpu0 = g.cpu()
         sent = _send(f'tcp://127.0.0.1:{port}', n_ch, fs, seconds, frame=frame)
-        cpu1 = g.cpu()
+        # a graph behind live pace finishes its backlog before it is stopped (and measured)
+        probe.wait_statuses(n_ch * _frames_expected(sent['samples'], fs))
         _wait_recorded(out / 'rec', sent['samples'] * n_ch // round(block * fs))
+        drained_s = time.monotonic() - (sent['start'] + sent['wall_s'])
+        cpu1 = g.cpu()
         time.sleep(3.0)
         stop.set()
     finally:
@@ -386,7 +411,9 @@ def graph_run(seconds: float, out: Path, block: float = 0.01, frame: float = 0.0
         'memory': mem,
         # CPU time per second of stream, per node (1.0 = one core busy all along)
         'cpu': {k: (cpu1[k] - cpu0[k]) / sent['wall_s'] for k in cpu1 if k in cpu0},
-        'statuses': len(probe.rows) if probe else 0,
+        'statuses': sum(1 for row in probe.rows if row[2] >= 0) if probe else 0,
+        'statuses_expected': n_ch * _frames_expected(sent['samples'], fs),
+        'drained_s': drained_s,
     }
 
 
@@ -537,8 +564,12 @@ def main() -> int:
             lines.append(
                 '| block arrival to verdict | no /analysis/status received | p99 < 20 ms (NOT measured) |'
             )
+        lines.append(
+            f'| frame statuses received / expected; backlog finished after the stream | '
+            f'{r["statuses"]} / {r["statuses_expected"]}; {r["drained_s"]:.1f} s | equal; ~0 s |'
+        )
         for name, share in sorted(r['cpu'].items()):
-            lines.append(f'| CPU time of {name} per second of stream | {share:.2f} s | |')
+            lines.append(f'| CPU time of {name} per second of stream (incl. its backlog) | {share:.2f} s | |')
         for name, (first, last) in r['memory'].items():
             lines.append(f'| RSS {name}: 2nd quarter -> last quarter | {first:.0f} -> {last:.0f} MB | flat |')
         lines += [

@@ -435,3 +435,34 @@ def test_params_file_holds_every_default_and_loads(tmp_path: Path) -> None:
         check=False,
     )
     assert bad.returncode == 2 and bad.stderr.count('\n') == 1 and 'pre' in bad.stderr
+
+
+@pytest.mark.parametrize(
+    ('depth', 'window', 'block', 'expected'),
+    [
+        (0, -1, 0.01, (3200, 1600)),  # 2 s of 10 ms blocks of 16 channels: 8 x 100 kHz never overwritten
+        (0, -1, 0.05, (640, 320)),
+        (0, -1, 1.0, (100, 50)),  # never below the topic's own depth
+        (0, 32, 0.01, (3200, 32)),
+        (500, 0, 0.01, (500, 0)),
+    ],
+)
+def test_block_queue_depth_from_the_block_rate(depth, window, block, expected) -> None:
+    from srm_stand.acquire_node import block_queue
+
+    assert block_queue(depth, window, block) == expected
+
+
+def test_ack_window_not_below_the_depth_is_refused_in_one_line(tmp_path: Path) -> None:
+    from srm_stand.acquire_node import block_queue
+    from srm_stand.errors import SrmStandError
+
+    with pytest.raises(SrmStandError, match=r"parameter 'ack_window': 100 must be below block_depth \(100\)"):
+        block_queue(100, 100, 0.01)
+    bad = subprocess.run(
+        [sys.executable, '-m', 'srm_stand.acquire_node', '--ros-args', '-p', 'block_depth:=64',
+         '-p', 'ack_window:=64', '-p', f'output:={tmp_path}'],
+        capture_output=True, text=True, timeout=60, check=False,
+    )
+    assert bad.returncode != 0 and bad.stderr.count('\n') == 1, bad.stderr
+    assert "parameter 'ack_window': 64 must be below block_depth (64)" in bad.stderr

@@ -22,7 +22,8 @@ acquire_node:
     sample_rate: 0.0  # Followed CSV/TSV without a time column: sample rate, Hz
     unit: ''  # Followed file: pressure unit when the header has none
     poll_period: 0.05  # Followed file: how often it is checked for new data, s
-    ack_window: 32  # Every this many blocks on a topic, wait until the subscribers acknowledged them
+    block_depth: 0  # Keep-last depth of the block topics; 0 = 2 s of blocks of 16 channels at block_duration
+    ack_window: -1  # Every this many blocks on a topic, wait until the subscribers acknowledged them; -1 = block_depth / 2
     diagnostics_rate: 1.0  # Rate of the acquisition status on /diagnostics, Hz
     # graph_wait_nodes: []  # start-up barrier (srm run sets it): nodes that must be up and matched
     graph_recorder: ''  # Start-up barrier: the recorder node, subscribed to every published topic

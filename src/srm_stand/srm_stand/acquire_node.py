@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import array
 import json
+import math
 import subprocess
 import sys
 import threading
@@ -55,11 +56,14 @@ from srm_stand.graph_check import barrier_missing, parse_report
 from srm_stand.replay import Decimator
 from srm_stand.replay_node import stamp
 
-__all__ = ['PARAMETERS', 'AcquireNode', 'main']
+__all__ = ['PARAMETERS', 'AcquireNode', 'block_queue', 'main']
 
 NODE_NAME = 'acquire_node'
 SERVICE_PREFIX = '/stand/acquire'
 DEFAULT_SOURCE = 'tcp://127.0.0.1:7600'
+_NO_WAIT = Duration(seconds=0)
+#: default depth of the block topics: this long of blocks of this many channels
+BLOCK_QUEUE_S, BLOCK_QUEUE_CHANNELS = 2.0, 16
 #: exit code when samples were lost (gaps, ring-buffer overflow): the record is not complete
 EXIT_INCOMPLETE = 4
 
@@ -106,11 +110,19 @@ PARAMETERS: dict[str, tuple[Any, str, tuple[float, float] | None]] = {
     'sample_rate': (0.0, 'Followed CSV/TSV without a time column: sample rate, Hz.', (0.0, 1e7)),
     'unit': ('', 'Followed file: pressure unit when the header has none (Pa, kPa, MPa, bar, psi).', None),
     'poll_period': (0.05, 'Followed file: how often it is checked for new data, s.', (0.001, 60.0)),
+    'block_depth': (
+        0,
+        'Keep-last depth of the block topics (a reliable writer overwrites blocks a subscriber has not '
+        f'acknowledged); 0 = {BLOCK_QUEUE_S:g} s of blocks of {BLOCK_QUEUE_CHANNELS} channels at '
+        'block_duration (at least the topic depth, 100).',
+        (0, 1000000),
+    ),
     'ack_window': (
-        32,
+        -1,
         'Every this many blocks on a topic, wait until the subscribers acknowledged them (a slow subscriber '
-        'then back-pressures the TCP sender instead of losing blocks); 0 = never wait.',
-        (0, 100000),
+        'then back-pressures the TCP sender instead of losing blocks); must be below block_depth; '
+        '-1 = half of block_depth; 0 = never wait.',
+        (-1, 1000000),
     ),
     'diagnostics_rate': (1.0, 'Rate of the acquisition status on /diagnostics, Hz.', (0.01, 100.0)),
     'graph_wait_nodes': (
@@ -156,6 +168,28 @@ PARAMETERS: dict[str, tuple[Any, str, tuple[float, float] | None]] = {
 }
 
 
+def block_queue(depth: int, window: int, block_duration: float) -> tuple[int, int]:
+    """Keep-last depth of the block topics and the acknowledgement window (parameters
+    ``block_depth``, ``ack_window``, ``block_duration``; see :data:`PARAMETERS`).
+
+    Raises
+    ------
+    SrmStandError
+        A window not below the depth (the writer could overwrite blocks before it waits).
+    """
+    if depth <= 0:
+        per_channel = BLOCK_QUEUE_S / block_duration if block_duration > 0 else BLOCK_QUEUE_S / 0.01
+        depth = max(topics.STAND_PRESSURE_BLOCK.depth, math.ceil(BLOCK_QUEUE_CHANNELS * per_channel))
+    if window < 0:
+        window = depth // 2
+    if window >= depth:
+        raise SrmStandError(
+            f"parameter 'ack_window': {window} must be below block_depth ({depth}): the writer would "
+            'overwrite blocks not yet acknowledged'
+        )
+    return int(depth), int(window)
+
+
 def _log_at(log: Any, level: str, text: str) -> None:
     # one call site per severity: rclpy refuses a call site whose severity changes
     if level == 'info':
@@ -173,8 +207,10 @@ class _Publishers:
         self.node = node
         p = node.params
         self.block_pubs: dict[str, Any] = {}
+        self.depth, self._window = block_queue(p['block_depth'], p['ack_window'], p['block_duration'])
+        self._block_qos = qos_profile(topics.STAND_PRESSURE_BLOCK, depth=self.depth)
         for t in (topics.STAND_PRESSURE_BLOCK, topics.STAND_THRUST_BLOCK):
-            self.block_pubs[t.name] = node.create_publisher(SampleBlock, t.name, qos_profile(t))
+            self.block_pubs[t.name] = node.create_publisher(SampleBlock, t.name, self._block_qos)
         self.firing_pub = node.create_publisher(
             FiringInfo, topics.STAND_FIRING.name, qos_profile(topics.STAND_FIRING)
         )
@@ -197,22 +233,32 @@ class _Publishers:
         self._fluid, self._wrench = FluidPressure(), WrenchStamped()
         self.published = 0
         self.timing: dict[str, tuple[array.array, array.array]] | None = {} if p['timing_file'] else None
-        self._window = int(p['ack_window'])
         self._unacked: dict[str, int] = {}
         self.ack_waits = 0
+        self.ack_wait_s = 0.0  # time spent in those waits, s
 
     def _wait_acked(self, pub: Any) -> None:
-        """Block (the consumer thread, hence the TCP sender) until the subscribers took the blocks."""
+        """Block (the consumer thread, hence the TCP sender) until the subscribers took the blocks.
+
+        Polled with a zero timeout and sleeps in between: ``wait_for_all_acked`` holds the GIL
+        while it waits, which would stop the TCP receiver and the executor of this process too.
+        """
         t0 = time.monotonic()
+        next_warning, pause = t0 + 1.0, 1e-4
         while pub.get_subscription_count() > 0 and not self.node.stop_requested:
-            if pub.wait_for_all_acked(Duration(seconds=1.0)):
+            if pub.wait_for_all_acked(_NO_WAIT):
                 break
-            self.node.get_logger().warning(
-                f'{pub.topic_name}: a subscriber has not acknowledged for {time.monotonic() - t0:.0f} s; '
-                'the sender is held back',
-                throttle_duration_sec=10,
-            )
+            time.sleep(pause)
+            pause = min(2 * pause, 2e-3)
+            if time.monotonic() >= next_warning:
+                next_warning += 1.0
+                self.node.get_logger().warning(
+                    f'{pub.topic_name}: a subscriber has not acknowledged for {time.monotonic() - t0:.0f} s; '
+                    'the sender is held back',
+                    throttle_duration_sec=10,
+                )
         self.ack_waits += 1
+        self.ack_wait_s += time.monotonic() - t0
 
     # -- Sink ------------------------------------------------------------------------------
     def record_start(self, rs: RecordStart) -> None:
@@ -245,7 +291,7 @@ class _Publishers:
         pub = self.block_pubs.get(topic)
         if pub is None:
             pub = self.block_pubs[topic] = self.node.create_publisher(
-                SampleBlock, topic, qos_profile(topics.STAND_PRESSURE_BLOCK)
+                SampleBlock, topic, self._block_qos
             )
         m = SampleBlock()
         m.header.stamp = stamp(block.stamp_ns)
@@ -594,7 +640,13 @@ class AcquireNode(GraphNode):
         if path:
             Path(path).write_text(
                 json.dumps(
-                    {**s, 'wall_s': time.monotonic() - self._wall0, 'published': self.pubs.published},
+                    {
+                        **s,
+                        'wall_s': time.monotonic() - self._wall0,
+                        'published': self.pubs.published,
+                        'ack_waits': self.pubs.ack_waits,
+                        'ack_wait_s': self.pubs.ack_wait_s,
+                    },
                     indent=1,
                 )
             )
