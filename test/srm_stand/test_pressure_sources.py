@@ -271,3 +271,21 @@ def test_srm_report_and_replay_take_the_pressure_unit(ch, tmp_path, capsys):
         ReplayBag(a64, pressure_unit='atm')
     with ReplayBag(a64, pressure_unit='bar', pressure_plausibility=False) as rb:
         assert rb._std is not None and rb._std.factor == 1e5
+
+
+def test_srm_run_analyses_a_standard_message_bag_and_passes_the_pressure_unit(ch, tmp_path):
+    """srm run: the replay turns the numeric topic into SampleBlocks, so the analysis node runs."""
+    from srm_stand import launcher
+
+    short = Channel(ch.sensor_id, ch.frame_id, ch.quantity, ch.unit, FS, ch.t0_ns, ch.samples[:500])
+    bag = _write(tmp_path / 'a64', 'a64', short, topic='/chamber/pressure')
+    args = launcher._parser('srm run').parse_args(
+        ['--bag', str(bag), '--no-record', '--pressure-unit', 'kPa', '--no-plausibility']
+    )
+    notes: list[str] = []
+    specs = {s.name: s for s in launcher._build(args, None, notes)}
+    assert 'analysis' in specs, notes
+    assert not any('nothing for the analysis node' in n for n in notes)
+    argv = specs['replay'].ros_args
+    i = argv.index('pressure_unit:=kPa')
+    assert argv[i - 1] == '-p' and argv[argv.index('pressure_plausibility:=false') - 1] == '-p'

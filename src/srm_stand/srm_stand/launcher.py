@@ -262,6 +262,11 @@ def _build(args: argparse.Namespace, record: Path | None, notes: list[str],
     specs: list[NodeSpec] = []
     subscribers = 0
     in_bag = bag_topics(args.bag) if args.bag is not None and not getattr(args, 'source', None) else {}
+    if in_bag:  # pressure as FluidPressure / Float64(MultiArray): the replay plays it as SampleBlocks
+        from srm_stand.pressure_sources import replayable_pressure_topic
+
+        if replayable_pressure_topic(args.bag, in_bag) is not None:
+            in_bag[topics.STAND_PRESSURE_BLOCK.name] = 'srm_interfaces/msg/SampleBlock'
     no_analysis, no_flight = args.no_analysis, args.no_flight
     for name, topic, off in (('analysis', topics.STAND_PRESSURE_BLOCK.name, no_analysis),
                              ('flight', topics.STAND_THRUST_BLOCK.name, no_flight)):

@@ -56,6 +56,7 @@ __all__ = [
     'choose_pressure_topic',
     'iter_pressure_blocks',
     'read_pressure_channels',
+    'replayable_pressure_topic',
     'sample_block_stream',
     'sensor_id_for',
 ]
@@ -463,6 +464,26 @@ class SampleBlockStream:
             yield block(last_log)
 
 
+def replayable_pressure_topic(path: str | Path, topics: dict[str, str]) -> PressureSource | None:
+    """The standard-message pressure topic a replay turns into SampleBlocks, from the topic
+    names and types alone (``srm run`` decides with it whether the analysis node has data).
+
+    None when the bag has ``/stand/pressure/block``, or no (or an ambiguous) pressure topic:
+    FluidPressure, or a numeric topic whose name contains ``press`` (a lone numeric topic of
+    another name is not taken for pressure in a replay).
+    """
+    norm = {t: bag_io.normalize_type(m) for t, m in topics.items()}
+    if bag_io.PRESSURE_BLOCK_TOPIC in norm:
+        return None
+    try:
+        src = choose_pressure_topic(path, norm)
+    except PressureSourceError:
+        return None
+    if src.msgtype != FLUID_PRESSURE and 'press' not in src.topic.lower():
+        return None
+    return src
+
+
 def sample_block_stream(
     path: str | Path, topics: dict[str, str], *, unit: str = 'Pa', plausibility: bool = True
 ) -> SampleBlockStream | None:
@@ -481,15 +502,9 @@ def sample_block_stream(
         implausible for it (:func:`check_pressure_unit`).
     """
     path = Path(path)
-    norm = {t: bag_io.normalize_type(m) for t, m in topics.items()}
-    if bag_io.PRESSURE_BLOCK_TOPIC in norm:
+    src = replayable_pressure_topic(path, topics)
+    if src is None:
         return None
-    try:
-        src = choose_pressure_topic(path, norm)
-    except PressureSourceError:
-        return None
-    if src.msgtype != FLUID_PRESSURE and 'press' not in src.topic.lower():
-        return None  # a lone numeric topic of any name is not taken for pressure in a replay
     if unit.lower() not in _UNITS:
         raise PressureSourceError(f'{path}: unknown pressure_unit {unit!r} (use Pa, kPa, MPa, bar or psi)')
     if src.msgtype == FLUID_PRESSURE and unit.lower() != 'pa':
