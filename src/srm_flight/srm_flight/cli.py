@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from srm_flight.errors import FlightError
+from srm_flight.plotting import finish_axes, parse_elevations, pyplot, report_warnings, save_figure
 from srm_flight.rocket import load_rocket
 from srm_flight.thrust import ThrustCurve, ThrustDamage, load_thrust
 from srm_flight.trajectory import MISALIGNMENT_CONVENTION, FlightResult, check_elevation, simulate
@@ -99,13 +100,7 @@ def damage_json(dmg: ThrustDamage | None) -> dict[str, Any] | None:
             'bridged_impulse_Ns': dmg.bridged_impulse}
 
 
-def _report_warnings(caught: list[warnings.WarningMessage], prog: str) -> None:
-    seen = set()
-    for w in caught:
-        text = str(w.message)
-        if text not in seen:
-            seen.add(text)
-            print(f'{prog}: warning: {text}', file=sys.stderr)
+_report_warnings = report_warnings
 
 
 def result_json(result: FlightResult, *, thrust: str, rocket: str, max_points: int = 2000) -> dict[str, Any]:
@@ -215,12 +210,17 @@ def _write_traj(path: Path, r: FlightResult) -> None:
     np.savetxt(path, data, delimiter=',', header=header, comments='', fmt='%.9g')
 
 
+def _stack(fig: Any, axes: Any, path: Path, title: str) -> Path:
+    """Finish a column of time plots sharing t (legend and title on top) and save it."""
+    for ax in axes:
+        finish_axes(ax, legend=False)
+    finish_axes(axes[0], title=title, grid=False)
+    finish_axes(axes[-1], xlabel='t [s]', grid=False, legend=False)
+    return save_figure(fig, path)
+
+
 def _figures(out: Path, el: float, nom: FlightResult, per: FlightResult) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     tag = f'{el:g}deg'
     files = []
     t_pow = 1.5 * max(nom.summary.burnout_time, per.summary.burnout_time) + 0.5
@@ -230,13 +230,8 @@ def _figures(out: Path, el: float, nom: FlightResult, per: FlightResult) -> list
             sel = r.t <= t_pow
             ax.plot(r.t[sel], getattr(r, key)[sel], style, label=name)
         ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
-    axes[0].legend()
-    axes[0].set_title(f'Fig. 23: ballistic parameters on the powered trajectory, theta0 = {el:g} deg')
-    axes[-1].set_xlabel('t [s]')
-    files.append(out / f'fig23_v_x_y_{tag}.png')
-    fig.savefig(files[-1], dpi=110, bbox_inches='tight')
-    plt.close(fig)
+    title = f'Fig. 23: ballistic parameters on the powered trajectory, theta0 = {el:g} deg'
+    files.append(_stack(fig, axes, out / f'fig23_v_x_y_{tag}.png', title))
     t_dyn = min(nom.t[-1], 10.0)
     fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     for ax, key, label, k in (
@@ -247,25 +242,15 @@ def _figures(out: Path, el: float, nom: FlightResult, per: FlightResult) -> list
             sel = (r.t <= t_dyn) & (r.phase >= 1)
             ax.plot(r.t[sel], getattr(r, key)[sel] * k, style, label=name)
         ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
-    axes[0].legend()
-    axes[0].set_title(f'Fig. 24: incidence and pitch rate, theta0 = {el:g} deg')
-    axes[-1].set_xlabel('t [s]')
-    files.append(out / f'fig24_alpha_omega_{tag}.png')
-    fig.savefig(files[-1], dpi=110, bbox_inches='tight')
-    plt.close(fig)
+    title = f'Fig. 24: incidence and pitch rate, theta0 = {el:g} deg'
+    files.append(_stack(fig, axes, out / f'fig24_alpha_omega_{tag}.png', title))
     fig, ax = plt.subplots(figsize=(7, 4))
     for r, name, style in ((nom, 'nominal', '-'), (per, 'perturbed', '--')):
         ax.plot(r.t, np.degrees(r.phi), style, label=f'phi {name}')
         ax.plot(r.t, np.degrees(r.theta), style, label=f'theta {name}', alpha=0.7)
-    ax.set_xlabel('t [s]')
-    ax.set_ylabel('angle [deg]')
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    ax.set_title(f'Fig. 25: pitch and flight-path angles, theta0 = {el:g} deg')
-    files.append(out / f'fig25_phi_theta_{tag}.png')
-    fig.savefig(files[-1], dpi=110, bbox_inches='tight')
-    plt.close(fig)
+    title = f'Fig. 25: pitch and flight-path angles, theta0 = {el:g} deg'
+    finish_axes(ax, xlabel='t [s]', ylabel='angle [deg]', title=title)
+    files.append(save_figure(fig, out / f'fig25_phi_theta_{tag}.png'))
     return files
 
 
@@ -288,12 +273,7 @@ def compare_main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--n', type=int, default=1000, help='dispersion samples (with --dispersion)')
     parser.add_argument('--seed', type=int, default=0, help='dispersion seed (with --dispersion)')
     ns = parser.parse_args(argv)
-    try:
-        elevations = [float(e) for e in ns.elevation.split(',') if e.strip()]
-    except ValueError:
-        parser.error(f'--elevation {ns.elevation!r}: expected comma-separated numbers')
-    if not elevations:
-        parser.error(f'--elevation {ns.elevation!r}: give at least one elevation, deg')
+    elevations = parse_elevations(ns.elevation, parser)
     rows: list[dict[str, Any]] = []
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter('always')
@@ -401,28 +381,19 @@ def compare_main(argv: Sequence[str] | None = None) -> int:
 
 
 def _range_figure(out: Path, results: dict[float, dict[str, FlightResult]]) -> Path:
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig, ax = pyplot().subplots(figsize=(8, 4.5))
     for el, res in results.items():
         for case, style in (('nominal', '-'), ('perturbed', '--')):
             r = res[case]
             ax.plot(
                 r.x / 1e3, r.y / 1e3, style, label=f'{el:g} deg {case}: X = {r.summary.range / 1e3:.3f} km'
             )
-    ax.set_xlabel('x [km]')
-    ax.set_ylabel('y [km]')
     ax.set_aspect('equal', adjustable='datalim')
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title('Fig. 26: influence of the perturbed thrust on the range')
-    path = out / 'fig26_range.png'
-    fig.savefig(path, dpi=110, bbox_inches='tight')
-    plt.close(fig)
-    return path
+    finish_axes(
+        ax, xlabel='x [km]', ylabel='y [km]', title='Fig. 26: influence of the perturbed thrust on the range',
+        legend_size=8,
+    )
+    return save_figure(fig, out / 'fig26_range.png')
 
 
 if __name__ == '__main__':

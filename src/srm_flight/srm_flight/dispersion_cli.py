@@ -47,6 +47,7 @@ from srm_flight.dispersion import (
     run_dispersion,
 )
 from srm_flight.errors import FlightError
+from srm_flight.plotting import finish_axes, parse_elevations, pyplot, report_warnings, save_figure
 from srm_flight.rocket import Rocket, load_rocket
 from srm_flight.thrust import ThrustCurve, ThrustTable, load_thrust
 from srm_flight.trajectory import MISALIGNMENT_CONVENTION, FlightResult, check_elevation, simulate
@@ -93,10 +94,7 @@ def _centre_flight(rocket: Rocket, curve: ThrustCurve, spec: DispersionSpec, el:
 
 
 def _figures(out: Path, el: float, d: Dispersion, s: dict[str, Any], centre: FlightResult) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     tag = f'{el:g}deg'
     files = []
@@ -114,59 +112,29 @@ def _figures(out: Path, el: float, d: Dispersion, s: dict[str, Any], centre: Fli
             f'[{si["low"] / 1e3:.2f}, {si["high"] / 1e3:.2f}] km (n = {d.n})'
         )
     ax.axvline(centre.summary.range / 1e3, color='k', ls='--', label='centre flight')
-    ax.set_xlabel('range X [km]')
-    ax.set_ylabel('flights')
-    ax.legend()
-    files.append(out / f'impact_histogram_{tag}.png')
-    fig.savefig(files[-1], dpi=110, bbox_inches='tight')
-    plt.close(fig)
+    finish_axes(ax, xlabel='range X [km]', ylabel='flights', grid=False)
+    files.append(save_figure(fig, out / f'impact_histogram_{tag}.png'))
     if d.fan_x is not None:
         fig, ax = plt.subplots(figsize=(8, 4.5))
         for i in range(len(d.fan_x)):
             ax.plot(d.fan_x[i] / 1e3, d.fan_y[i] / 1e3, color='C0', alpha=0.15, lw=0.7)
         ax.plot(centre.x / 1e3, centre.y / 1e3, 'k', lw=1.5, label='centre flight')
-        ax.set_xlabel('x [km]')
-        ax.set_ylabel('y [km]')
-        ax.grid(True, alpha=0.3)
-        ax.legend()
-        ax.set_title(f'trajectory fan ({len(d.fan_x)} of {d.n} flights), theta0 = {el:g} deg')
-        files.append(out / f'trajectory_fan_{tag}.png')
-        fig.savefig(files[-1], dpi=110, bbox_inches='tight')
-        plt.close(fig)
+        title = f'trajectory fan ({len(d.fan_x)} of {d.n} flights), theta0 = {el:g} deg'
+        finish_axes(ax, xlabel='x [km]', ylabel='y [km]', title=title)
+        files.append(save_figure(fig, out / f'trajectory_fan_{tag}.png'))
         fig, ax = plt.subplots(figsize=(8, 4.5))
         sel = FAN_GRID <= 5.0
         for i in range(len(d.fan_alpha)):
             ax.plot(FAN_GRID[sel], np.degrees(d.fan_alpha[i][sel]), color='C1', alpha=0.15, lw=0.7)
         csel = centre.t <= 5.0
         ax.plot(centre.t[csel], np.degrees(centre.alpha[csel]), 'k', lw=1.5, label='centre flight')
-        ax.set_xlabel('t [s]')
-        ax.set_ylabel('alpha [deg]')
-        ax.grid(True, alpha=0.3)
-        ax.legend()
-        ax.set_title(f'incidence fan, theta0 = {el:g} deg')
-        files.append(out / f'incidence_fan_{tag}.png')
-        fig.savefig(files[-1], dpi=110, bbox_inches='tight')
-        plt.close(fig)
+        finish_axes(ax, xlabel='t [s]', ylabel='alpha [deg]', title=f'incidence fan, theta0 = {el:g} deg')
+        files.append(save_figure(fig, out / f'incidence_fan_{tag}.png'))
     return files
 
 
-def _report(caught: list[warnings.WarningMessage], prog: str) -> None:
-    seen = set()
-    for w in caught:
-        text = str(w.message)
-        if text not in seen:
-            seen.add(text)
-            print(f'{prog}: warning: {text}', file=sys.stderr)
-
-
-def _elevations(text: str, parser: argparse.ArgumentParser) -> list[float]:
-    try:
-        els = [float(e) for e in text.split(',') if e.strip()]
-    except ValueError:
-        parser.error(f'--elevation {text!r}: expected comma-separated numbers')
-    if not els:
-        parser.error(f'--elevation {text!r}: give at least one elevation, deg')
-    return els
+_report = report_warnings
+_elevations = parse_elevations
 
 
 def run_case(
@@ -366,10 +334,7 @@ def compare_dispersion(
     confidence: float = 0.9973,
 ) -> list[dict[str, Any]]:
     """Dispersion of the nominal and the perturbed firing with the same draws (same seed)."""
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     rocket = load_rocket(rocket_name)
     spec = load_spec(rocket)
@@ -399,12 +364,9 @@ def compare_dispersion(
             if 'safety_interval' in s:
                 for key in ('low', 'high'):
                     ax.axvline(s['safety_interval'][key] / 1e3, color='C0' if case == 'nominal' else 'C1')
-        ax.set_xlabel('range X [km]')
-        ax.set_ylabel('flights')
-        ax.legend()
-        ax.set_title(f'impact dispersion, nominal vs perturbed thrust, theta0 = {el:g} deg (n = {n})')
-        fig.savefig(out / f'dispersion_compare_{el:g}deg.png', dpi=110, bbox_inches='tight')
-        plt.close(fig)
+        title = f'impact dispersion, nominal vs perturbed thrust, theta0 = {el:g} deg (n = {n})'
+        finish_axes(ax, xlabel='range X [km]', ylabel='flights', title=title, grid=False)
+        save_figure(fig, out / f'dispersion_compare_{el:g}deg.png')
         for key, label in (
             ('range_m.mean', 'range mean [m]'),
             ('range_m.sigma', 'range sigma [m]'),
