@@ -342,7 +342,8 @@ def test_full_graph_split_matches_one_host(lab3: Lab, tmp_path: Path, tls: bool)
     one = _Launcher(None, [*base, '--record', str(tmp_path / 'one')], tmp_path / 'one.log', dict(os.environ))
     try:
         one.wait_for('replay finished', 180)
-        time.sleep(3.0)
+        one.wait_for('impact: range', 120)  # the summary is flown from the whole thrust record
+        time.sleep(2.0)
     finally:
         one.stop()
     # split over two namespaces through the discovery server in A
@@ -364,7 +365,8 @@ def test_full_graph_split_matches_one_host(lab3: Lab, tmp_path: Path, tls: bool)
                               '--', '-p', 'graph_wait_nodes:=[recorder,analysis_node,flight]'],
                           tmp_path / 'stand.log', env)
         stand.wait_for('replay finished', 180)
-        time.sleep(3.0)
+        control.wait_for('impact: range', 120)  # then the summary travels to the stand's recorder
+        time.sleep(2.0)
     finally:
         for launcher in (stand, control):
             if launcher is not None:
