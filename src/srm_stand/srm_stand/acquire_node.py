@@ -214,18 +214,11 @@ class _Publishers:
         self.firing_pub = node.create_publisher(
             FiringInfo, topics.STAND_FIRING.name, qos_profile(topics.STAND_FIRING)
         )
-        self.pressure_pub = (
-            node.create_publisher(
-                FluidPressure, topics.STAND_PRESSURE.name, qos_profile(topics.STAND_PRESSURE)
-            )
-            if p['pressure_rate'] > 0
-            else None
-        )
-        self.thrust_pub = (
-            node.create_publisher(WrenchStamped, topics.STAND_THRUST.name, qos_profile(topics.STAND_THRUST))
-            if p['thrust_rate'] > 0
-            else None
-        )
+        # the decimated streams: one message per sample, as deep as BLOCK_QUEUE_S of them, and
+        # the same acknowledgement wait every half depth (the recorder must not lose them)
+        self._stream_window: dict[str, int] = {}
+        self.pressure_pub = self._stream(FluidPressure, topics.STAND_PRESSURE, p['pressure_rate'])
+        self.thrust_pub = self._stream(WrenchStamped, topics.STAND_THRUST, p['thrust_rate'])
         self.diag_pub = node.create_publisher(
             DiagnosticArray, topics.DIAGNOSTICS.name, qos_profile(topics.DIAGNOSTICS)
         )
@@ -236,6 +229,14 @@ class _Publishers:
         self._unacked: dict[str, int] = {}
         self.ack_waits = 0
         self.ack_wait_s = 0.0  # time spent in those waits, s
+
+    def _stream(self, msg_type: Any, topic: Any, rate: float) -> Any:
+        """Publisher of a decimated stream at ``rate`` Hz (None when 0)."""
+        if rate <= 0:
+            return None
+        depth = max(topic.depth, math.ceil(BLOCK_QUEUE_S * rate))
+        self._stream_window[topic.name] = depth // 2 if self._window else 0
+        return self.node.create_publisher(msg_type, topic.name, qos_profile(topic, depth=depth))
 
     def _wait_acked(self, pub: Any) -> None:
         """Block (the consumer thread, hence the TCP sender) until the subscribers took the blocks.
@@ -341,6 +342,13 @@ class _Publishers:
                 m.wrench.force.x = value
             hs.sec, hs.nanosec = divmod(ns, 1_000_000_000)
             pub.publish(m)
+        window = self._stream_window[pub.topic_name]
+        if window:
+            n = self._unacked.get(pub.topic_name, 0) + len(means)
+            if n >= window:
+                n = 0
+                self._wait_acked(pub)
+            self._unacked[pub.topic_name] = n
 
     def gap(self, gap: Gap) -> None:
         self.node.get_logger().error(gap.text())
