@@ -32,7 +32,14 @@ from typing import Any
 import numpy as np
 
 from srm_flight.errors import FlightError
-from srm_flight.plotting import finish_axes, parse_elevations, pyplot, report_warnings, save_figure
+from srm_flight.plotting import (
+    finish_axes,
+    parse_elevations,
+    pyplot,
+    report_warnings,
+    rocket_for,
+    save_figure,
+)
 from srm_flight.rocket import load_rocket
 from srm_flight.thrust import ThrustCurve, ThrustDamage, load_thrust
 from srm_flight.trajectory import MISALIGNMENT_CONVENTION, FlightResult, check_elevation, simulate
@@ -278,9 +285,7 @@ def compare_main(argv: Sequence[str] | None = None) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter('always')
         try:
-            for el in elevations:
-                check_elevation(el, name='--elevation')
-            rocket = load_rocket(ns.rocket)
+            rocket = rocket_for(elevations, ns.rocket)
             curves = {'nominal': load_thrust(ns.nominal), 'perturbed': load_thrust(ns.perturbed)}
             ns.output.mkdir(parents=True, exist_ok=True)
             results = {}

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from srm_flight import plotting
 from srm_flight.dispersion import (
     _UNITS,
     FAN_GRID,
@@ -47,10 +48,9 @@ from srm_flight.dispersion import (
     run_dispersion,
 )
 from srm_flight.errors import FlightError
-from srm_flight.plotting import finish_axes, parse_elevations, pyplot, report_warnings, save_figure
 from srm_flight.rocket import Rocket, load_rocket
 from srm_flight.thrust import ThrustCurve, ThrustTable, load_thrust
-from srm_flight.trajectory import MISALIGNMENT_CONVENTION, FlightResult, check_elevation, simulate
+from srm_flight.trajectory import MISALIGNMENT_CONVENTION, FlightResult, simulate
 
 __all__ = ['dispersion_main', 'firing_temperature', 'sensitivity_main', 'sensitivity_table']
 
@@ -94,7 +94,7 @@ def _centre_flight(rocket: Rocket, curve: ThrustCurve, spec: DispersionSpec, el:
 
 
 def _figures(out: Path, el: float, d: Dispersion, s: dict[str, Any], centre: FlightResult) -> list[Path]:
-    plt = pyplot()
+    plt = plotting.pyplot()
 
     tag = f'{el:g}deg'
     files = []
@@ -112,29 +112,30 @@ def _figures(out: Path, el: float, d: Dispersion, s: dict[str, Any], centre: Fli
             f'[{si["low"] / 1e3:.2f}, {si["high"] / 1e3:.2f}] km (n = {d.n})'
         )
     ax.axvline(centre.summary.range / 1e3, color='k', ls='--', label='centre flight')
-    finish_axes(ax, xlabel='range X [km]', ylabel='flights', grid=False)
-    files.append(save_figure(fig, out / f'impact_histogram_{tag}.png'))
+    plotting.finish_axes(ax, xlabel='range X [km]', ylabel='flights', grid=False)
+    files.append(plotting.save_figure(fig, out / f'impact_histogram_{tag}.png'))
     if d.fan_x is not None:
         fig, ax = plt.subplots(figsize=(8, 4.5))
         for i in range(len(d.fan_x)):
             ax.plot(d.fan_x[i] / 1e3, d.fan_y[i] / 1e3, color='C0', alpha=0.15, lw=0.7)
         ax.plot(centre.x / 1e3, centre.y / 1e3, 'k', lw=1.5, label='centre flight')
         title = f'trajectory fan ({len(d.fan_x)} of {d.n} flights), theta0 = {el:g} deg'
-        finish_axes(ax, xlabel='x [km]', ylabel='y [km]', title=title)
-        files.append(save_figure(fig, out / f'trajectory_fan_{tag}.png'))
+        plotting.finish_axes(ax, xlabel='x [km]', ylabel='y [km]', title=title)
+        files.append(plotting.save_figure(fig, out / f'trajectory_fan_{tag}.png'))
         fig, ax = plt.subplots(figsize=(8, 4.5))
         sel = FAN_GRID <= 5.0
         for i in range(len(d.fan_alpha)):
             ax.plot(FAN_GRID[sel], np.degrees(d.fan_alpha[i][sel]), color='C1', alpha=0.15, lw=0.7)
         csel = centre.t <= 5.0
         ax.plot(centre.t[csel], np.degrees(centre.alpha[csel]), 'k', lw=1.5, label='centre flight')
-        finish_axes(ax, xlabel='t [s]', ylabel='alpha [deg]', title=f'incidence fan, theta0 = {el:g} deg')
-        files.append(save_figure(fig, out / f'incidence_fan_{tag}.png'))
+        title = f'incidence fan, theta0 = {el:g} deg'
+        plotting.finish_axes(ax, xlabel='t [s]', ylabel='alpha [deg]', title=title)
+        files.append(plotting.save_figure(fig, out / f'incidence_fan_{tag}.png'))
     return files
 
 
-_report = report_warnings
-_elevations = parse_elevations
+_report = plotting.report_warnings
+_elevations = plotting.parse_elevations
 
 
 def run_case(
@@ -260,9 +261,7 @@ def dispersion_main(argv: Sequence[str] | None = None) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter('always')
         try:
-            for el in els:
-                check_elevation(el, name='--elevation')
-            rocket = load_rocket(ns.rocket)
+            rocket = plotting.rocket_for(els, ns.rocket)
             spec = load_spec(rocket)
             curve = load_thrust(ns.thrust, motor=ns.motor)
             if ns.output is not None:
@@ -334,7 +333,7 @@ def compare_dispersion(
     confidence: float = 0.9973,
 ) -> list[dict[str, Any]]:
     """Dispersion of the nominal and the perturbed firing with the same draws (same seed)."""
-    plt = pyplot()
+    plt = plotting.pyplot()
 
     rocket = load_rocket(rocket_name)
     spec = load_spec(rocket)
@@ -365,8 +364,8 @@ def compare_dispersion(
                 for key in ('low', 'high'):
                     ax.axvline(s['safety_interval'][key] / 1e3, color='C0' if case == 'nominal' else 'C1')
         title = f'impact dispersion, nominal vs perturbed thrust, theta0 = {el:g} deg (n = {n})'
-        finish_axes(ax, xlabel='range X [km]', ylabel='flights', title=title, grid=False)
-        save_figure(fig, out / f'dispersion_compare_{el:g}deg.png')
+        plotting.finish_axes(ax, xlabel='range X [km]', ylabel='flights', title=title, grid=False)
+        plotting.save_figure(fig, out / f'dispersion_compare_{el:g}deg.png')
         for key, label in (
             ('range_m.mean', 'range mean [m]'),
             ('range_m.sigma', 'range sigma [m]'),
@@ -614,9 +613,7 @@ def sensitivity_main(argv: Sequence[str] | None = None) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter('always')
         try:
-            for el in els:
-                check_elevation(el, name='--elevation')
-            rocket = load_rocket(ns.rocket)
+            rocket = plotting.rocket_for(els, ns.rocket)
             curve = load_thrust(ns.thrust)
             rows, centres = sensitivity_table(rocket, curve, ns.thrust, els, seed=ns.seed)
             sources = [(ns.thrust, curve)]

@@ -11,10 +11,14 @@ from __future__ import annotations
 import argparse
 import sys
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ['finish_axes', 'parse_elevations', 'pyplot', 'report_warnings', 'save_figure']
+from srm_flight.rocket import Rocket, load_rocket
+from srm_flight.trajectory import check_elevation
+
+__all__ = ['finish_axes', 'parse_elevations', 'pyplot', 'report_warnings', 'rocket_for', 'save_figure']
 
 #: Resolution of the flight figures, dots per inch.
 DPI = 110
@@ -79,3 +83,16 @@ def parse_elevations(text: str, parser: argparse.ArgumentParser) -> list[float]:
     if not els:
         parser.error(f'--elevation {text!r}: give at least one elevation, deg')
     return els
+
+
+def rocket_for(elevations: Sequence[float], rocket: str) -> Rocket:
+    """The rocket file ``rocket``, after checking each ``--elevation`` is in (0, 90) deg.
+
+    Raises
+    ------
+    FlightError
+        An elevation outside (0, 90) deg (named ``--elevation``), or a bad rocket file.
+    """
+    for el in elevations:
+        check_elevation(el, name='--elevation')
+    return load_rocket(rocket)
