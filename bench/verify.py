@@ -157,9 +157,11 @@ def main() -> None:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     lines = [
-        f'{machine_line()} 2 cores, shared with six other engineers\' work: load average '
-        f'{load_start:.1f} at the start, {os.getloadavg()[0]:.1f} at the end (a loaded machine: the figures '
-        'are lower bounds; the `-j` default uses only the idle cores).',
+        f'{machine_line()} {os.cpu_count()} cores; load average {load_start:.1f} at the start, '
+        f'{os.getloadavg()[0]:.1f} at the end' + (
+            ' (the machine was shared with other work: wall-clock figures are lower bounds; the `-j` default '
+            'splits one big file only over the idle cores)' if max(load_start, os.getloadavg()[0]) > 0.5
+            else ' (idle)') + '.',
         *([args.note] if args.note else []),
         '',
         f'Recording: {mb:.0f} MB, {n} messages ({seconds:.0f} s of 20 kHz pressure + thrust blocks and the '
@@ -180,8 +182,10 @@ def main() -> None:
         f'{_cpu("record", "--recover", "--no-backup"):.2f} | '
         f'{0.9 * mb / _cpu("record", "--recover", "--no-backup"):.0f} | |',
         '',
-        'MB per CPU-second is what one core achieves when it is not shared: on this loaded machine the '
-        'wall-clock figures are lower bounds.',
+        'CPU time is user + system time of the command and of every process it started (the workers that '
+        'walk the parts of one big file are waited for, so `RUSAGE_CHILDREN` includes them). MB per '
+        'CPU-second is what one core achieves when it is not shared: with `-j 1` it is the idle-machine '
+        'wall-clock throughput of one process (start-up included).',
         '',
         'Command: `source tools/env.sh && python bench/verify.py` (`--size-mb`, `--repeat`).',
     ]

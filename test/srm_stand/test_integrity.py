@@ -754,3 +754,18 @@ def test_recording_with_an_older_message_definition_verifies_against_its_own_sch
     # the same bytes under today's (longer) definition do not decode: the check is real
     with pytest.raises(Exception):  # noqa: B017 - rosbags raises its own serde errors
         bag_io.typestore().deserialize_cdr(store.serialize_cdr(msg, name), name)
+
+
+def test_report_skip_damaged_shades_the_span_and_marks_the_flight_incomplete(bags: dict[str, Path],
+                                                                             tmp_path: Path) -> None:
+    from srm_analysis.errors import ReportError
+    from srm_analysis.report import make_report
+
+    case = tmp_path / 'rep'
+    _zero_chunk(bags['shipped'], case, 3)
+    with pytest.raises(ReportError, match=rf"{case}: damaged data at record time .*'srm verify {case}'"):
+        make_report(case, tmp_path / 'refused')
+    page = make_report(case, tmp_path / 'out', skip_damaged=True).read_text()
+    assert 'DAMAGED, skipped (a gap, shaded grey): record time' in page
+    assert 'INCOMPLETE: damaged thrust data inside the burn, bridged linearly' in page
+    assert 'must not be taken for a measured flight' in page

@@ -138,6 +138,7 @@ class RunData:
     flight_summary: dict[str, Any] = field(default_factory=dict)
     analysis_source: str = ''  # 'recorded' or 'offline'
     flight_source: str = ''  # 'recorded', 'offline' or ''
+    flight_damage: str = ''  # offline flight over skipped damaged thrust data: why it is INCOMPLETE
     modes: np.ndarray = field(default_factory=lambda: np.empty(0))
     # the analysis defaults until a recorded/offline analysis sets the run's own
     thresholds: tuple[float, float] = (_DEFAULTS.perturbed_threshold, _DEFAULTS.unstable_threshold)
@@ -375,7 +376,7 @@ def _offline_flight(run: RunData, *, elevation: float, reference: Path | None) -
     if run.flight and not reference:
         return
     try:
-        from srm_flight.cli import fly
+        from srm_flight.cli import damage_lines, fly, fly_curve
     except ImportError:
         run.notes.append('srm_flight is not installed: no trajectory computed')
         return
@@ -384,7 +385,10 @@ def _offline_flight(run: RunData, *, elevation: float, reference: Path | None) -
         warnings.simplefilter('ignore')
         try:
             if not run.flight:
-                r = fly(str(run.path), elevation)
+                # a run read with --skip-damaged flies around the damaged data, and says so
+                r, curve = fly_curve(str(run.path), elevation, damaged=[] if run.damaged else None)
+                if curve.damage is not None and curve.damage.in_burn:
+                    run.flight_damage = damage_lines(r, curve.damage)[0].strip()
                 run.flight = {
                     k: getattr(r, k)
                     for k in ('t', 'x', 'y', 'v', 'mach', 'alpha', 'omega', 'phi', 'theta', 'thrust')
@@ -1142,6 +1146,9 @@ def make_report(
                 'the numbers below are those of a shortened flight and must not be trusted.'
                 if fs.get('status') == 1 else 'Live result: the recorded /flight/* topics of the flight node.'
             )
+        elif run.flight_damage:   # --skip-damaged and damaged thrust data inside the burn
+            note = _note(f'Trajectory computed offline, {run.flight_damage}: the numbers below must not '
+                         'be taken for a measured flight.')
         elif run.thrust_sensor() is not None:
             note = _note(
                 f'The run has no /flight/state: trajectory computed offline from its thrust channel '

@@ -88,6 +88,7 @@ _FOOTER = struct.Struct('<QQI')
 #: a chunk record header as it appears in a file (opcode 6, length < 4 GiB): resync pattern
 _CHUNK_PATTERN = re.compile(rb'\x06....\x00\x00\x00\x00', re.DOTALL)
 _DATA_END_PATTERN = re.compile(rb'\x0f\x04\x00\x00\x00\x00\x00\x00\x00', re.DOTALL)
+_DATA_END_BYTES = b'\x0f\x04' + bytes(7)
 _MAX_CHUNK = 1 << 32
 _BATCH_BYTES = 4 << 20   # chunks checked together in one vectorised pass
 _HINT_VERIFY = "'srm verify {bag}' lists every damaged span"
@@ -650,6 +651,9 @@ class FileVerification:
     notes: list[str] = field(default_factory=list)
     start_ns: int | None = None
     end_ns: int | None = None
+    #: offsets of chunks whose CRC matched and whose message index was checked against every
+    #: record (recovery copies them as they are without checking them again)
+    trusted_chunks: set[int] = field(default_factory=set)
 
 
 @dataclass(slots=True)
@@ -761,10 +765,12 @@ def _verify_part(path: Path, *, decode: bool, start: int = 8, stop: int | None =
                 dcrc[1] = stop
 
         def accept(c_pos: int, head: _ChunkHead, key: tuple[int, int, int, int], checked: bool,
-                   msgs: int) -> None:
+                   msgs: int, *, indexed: bool) -> None:
             seen_chunks.add(key)
             if not checked:
                 res.chunks_without_crc += 1
+            elif indexed:
+                res.trusted_chunks.add(c_pos)
             if msgs:
                 good_chunks.append((c_pos, head.start_ns, head.end_ns))
                 res.start_ns = head.start_ns if res.start_ns is None else min(res.start_ns, head.start_ns)
@@ -787,19 +793,19 @@ def _verify_part(path: Path, *, decode: bool, start: int = 8, stop: int | None =
                     counts = None
                 if counts is not None:
                     for it, n in zip(items, counts, strict=True):
-                        accept(it[0], it[2], it[3], it[5], n)
+                        accept(it[0], it[2], it[3], it[5], n, indexed=True)
                     return
             for c_pos, c_end, head, key, records, checked, index in items:
                 try:
-                    msgs = _fast_batch([(records, index)], schemas, channels, res=res, decoder=decoder,
+                    fast = _fast_batch([(records, index)], schemas, channels, res=res, decoder=decoder,
                                        blocks=blocks, decode=decode, checked=checked, layouts=layouts)
-                    msgs = msgs[0] if msgs is not None else _verify_records(
+                    msgs = fast[0] if fast is not None else _verify_records(
                         records, schemas, channels, res=res, decoder=decoder, blocks=blocks, decode=decode)
                 except (_BadRecordError, struct.error) as exc:
                     why = exc.reason if isinstance(exc, _BadRecordError) else 'record unreadable'
                     damage(c_pos, c_end, why, head)
                     continue
-                accept(c_pos, head, key, checked, msgs)
+                accept(c_pos, head, key, checked, msgs, indexed=fast is not None)
 
         while pos < stop:
             if pos + 9 > size:
@@ -925,6 +931,7 @@ def _verify_parallel(path: Path, *, decode: bool, jobs: int) -> FileVerification
         pcrc, pend, pde, pstored = crc_info
         res.chunks += part.chunks
         res.chunks_without_crc += part.chunks_without_crc
+        res.trusted_chunks |= part.trusted_chunks
         for topic, n in part.messages.items():
             res.messages[topic] = res.messages.get(topic, 0) + n
         res.notes.extend(part.notes)
@@ -1662,11 +1669,20 @@ def salvage_file(path: Path, rosbag2_metadata: dict[str, Any], *, backup: bool =
             # against the chunk); an accepted chunk is skipped whole, so only the bytes between
             # chunks (indexes, damage) are searched.
             pos, cut_at = 8, None
+            trusted = check.trusted_chunks
             while pos < size:
                 m = _CHUNK_PATTERN.search(mm, pos)
                 if m is None:
                     break
                 cand = m.start()
+                if cand in trusted:              # verified above (CRC, records, index): copied as it is
+                    head = _chunk_head(mm, cand, size)
+                    key = (head.start_ns, head.end_ns, head.crc, head.usize)
+                    if key not in seen and out.copy_chunk(mm, head, None, size):
+                        seen.add(key)
+                        cut_at = None
+                        pos = head.end
+                        continue
                 try:
                     head = _chunk_head(mm, cand, size)
                     recs, checked = _load_chunk(mm, head)
@@ -1807,21 +1823,30 @@ class _RawMcap:
             struct.pack('<QQ', *sizes)))
 
     def copy_chunk(self, mm: Any, head: _ChunkHead, recs: Any, size: int) -> bool:
-        """Copy an intact chunk and its message index verbatim; False if they do not check out."""
+        """Copy an intact chunk and its message index verbatim; False if they do not check out.
+
+        ``recs`` None: a chunk verification already trusts (CRC, records and index checked);
+        copied when every channel of its index (and its schema) is known already.
+        """
         index = _message_index(mm, head.end, size)
         if index is None:
             return False
         for cid in index:
             if cid not in self.channels:
                 return False
-        scratch = FileVerification(file='')
-        try:
-            counts = _fast_batch([(recs, index)], self.schemas, self.channels, res=scratch,
-                                 decoder=_Decoder(), blocks={}, decode=False, checked=True, layouts=set())
-        except (_BadRecordError, struct.error):
-            return False
-        if counts is None:
-            return False
+        if recs is None:
+            if any(self.channels[cid].schema_id not in self.schemas for cid in index
+                   if self.channels[cid].schema_id):
+                return False
+        else:
+            scratch = FileVerification(file='')
+            try:
+                counts = _fast_batch([(recs, index)], self.schemas, self.channels, res=scratch,
+                                     decoder=_Decoder(), blocks={}, decode=False, checked=True, layouts=set())
+            except (_BadRecordError, struct.error):
+                return False
+            if counts is None:
+                return False
         for cid in index:            # channels whose only record sits inside this chunk count as written
             self.written_channels.add(cid)
             self.written_schemas.add(self.channels[cid].schema_id)
@@ -1950,10 +1975,10 @@ def _summary_records(mm: Any, size: int, schemas: dict[int, _SchemaRec],
             wanted = [f for f in found if f[0] in (OP_SCHEMA, OP_CHANNEL)]
             _take(mm[summary_start:fpos], wanted, schemas, channels, [])
         return
-    ends = [x.start() for x in _DATA_END_PATTERN.finditer(mm)]
-    if not ends:
+    last = mm.rfind(_DATA_END_BYTES)   # the last DataEnd record header (opcode 0x0f, length 4)
+    if last < 0:
         return
-    pos = ends[-1] + 13
+    pos = last + 13
     while pos + 9 <= size:
         op, length = _REC_HEAD.unpack_from(mm, pos)
         end = pos + 9 + length
