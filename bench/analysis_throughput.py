@@ -65,12 +65,15 @@ def record_chunks(seconds: float, *, chunk: float = 1.0, seed: int = 1, fs: floa
         yield start, x
 
 
-def throughput(seconds: float = 500.0, repeats: int = 3, fs: float = FS) -> dict[str, float]:
+def throughput(seconds: float = 500.0, repeats: int = 5, fs: float = FS) -> dict[str, float]:
     data = [(s, x) for s, x in record_chunks(seconds, chunk=3.2768, fs=fs)]  # as srm analyze merges
     x_all = np.concatenate([x for _, x in data])
     n = x_all.size
     cfg, _ = AnalysisConfig().for_rate(fs)
     best = {'analyzer': np.inf, 'stft_only': np.inf, 'scipy': np.inf, 'scipy_nodetrend': np.inf}
+    # per block, the least CPU time over the repeats (summed: 'analyzer_blocks'): a run
+    # interrupted by another process's burst on a shared machine costs only that block
+    per_block = np.full(len(data) + 1, np.inf)
     events = 0
     refine: list[float] = []
     from srm_analysis import pipeline
@@ -89,9 +92,13 @@ def throughput(seconds: float = 500.0, repeats: int = 3, fs: float = FS) -> dict
         refine.clear()
         pipeline._Sensor.refine = timed
         t0 = time.process_time()
-        for s, x in data:
+        for j, (s, x) in enumerate(data):
+            tb = time.process_time()
             an.feed(_Blk(s, x, fs))
+            per_block[j] = min(per_block[j], time.process_time() - tb)
+        tb = time.process_time()
         an.finish()
+        per_block[-1] = min(per_block[-1], time.process_time() - tb)
         best['analyzer'] = min(best['analyzer'], time.process_time() - t0)
         pipeline._Sensor.refine = original
         events = len(an.summary()['sensors']['p_head']['events'])
@@ -112,6 +119,7 @@ def throughput(seconds: float = 500.0, repeats: int = 3, fs: float = FS) -> dict
         t0 = time.process_time()
         sft.spectrogram(x_all, p0=0, p1=p1, k_offset=cfg.window_length // 2)
         best['scipy_nodetrend'] = min(best['scipy_nodetrend'], time.process_time() - t0)
+    best['analyzer_blocks'] = float(per_block.sum())
     return {
         'fs': fs,
         'samples': n,
@@ -153,14 +161,20 @@ def memory(lengths: tuple[float, float] = (60.0, 600.0)) -> list[dict[str, float
 
 def main() -> int:
     seconds = float(os.environ.get('BENCH_SECONDS', '500'))
+    load0 = os.getloadavg()[0]
     rates = [throughput(seconds, fs=FS), throughput(seconds / 5, fs=100_000.0)]
+    load1 = os.getloadavg()[0]
+    shared = ' (shared machine: CPU times inflated)' if max(load0, load1) > 1.5 else ''
     mem = memory()
     body = [
         '## Offline analysis throughput (`bench/analysis_throughput.py`)',
         '',
         machine_line(),
-        'Command: `python bench/analysis_throughput.py` (BLAS threads pinned to 1; best of 3; CPU time).',
-        f'Load average during the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (shared machine).',
+        'Command: `python bench/analysis_throughput.py` (BLAS threads pinned to 1; CPU time of this process; '
+        'best of 5 runs, and the sum over the blocks of each block\'s best of the 5, which a shared '
+        'machine disturbs less).',
+        f'Load average (1 min) at the start / end of the throughput runs: {load0:.1f} / {load1:.1f} on '
+        f'{os.cpu_count()} cores{shared}.',
         '',
         f'Records: {rates[0]["samples"] / 1e6:.1f} M samples at 20 kHz and {rates[1]["samples"] / 1e6:.1f} M '
         'at 100 kHz of the same physical signal (10 MPa plateau, noise, a 0.6 s 260 Hz zone every 20 s), fed '
@@ -176,6 +190,8 @@ def main() -> int:
             f'| {khz} | full `Analyzer` (band-pass, STFT/PSD, mode, mean, p2p/RMS, verdict, events '
             'refined) | '
             f'{tp["analyzer"]:.3f} | {tp["analyzer_rate"] / 1e6:.1f} |',
+            f'| {khz} | the same, sum of each block\'s best CPU time | '
+            f'{tp["analyzer_blocks"]:.3f} | {tp["analyzer_blocks_rate"] / 1e6:.1f} |',
             f'| {khz} | streaming STFT/PSD alone (`FrameBuffer` + `StreamingSTFT.psd`) | '
             f'{tp["stft_only"]:.3f} | '
             f'{tp["stft_only_rate"] / 1e6:.1f} |',
@@ -187,7 +203,9 @@ def main() -> int:
         ok_rate = tp['analyzer_rate'] >= 20e6
         body.append(
             f'- {tp["fs"] / 1e3:g} kHz: target >= 20 M samples/s **{"met" if ok_rate else "NOT met"}** '
-            f'({tp["analyzer_rate"] / 1e6:.1f} M/s); full analyzer / ShortTimeFFT time '
+            f'({tp["analyzer_rate"] / 1e6:.1f} M/s whole runs, '
+            f'{tp["analyzer_blocks_rate"] / 1e6:.1f} M/s from each block\'s best); '
+            'full analyzer / ShortTimeFFT time '
             f'{tp["analyzer"] / tp["scipy"]:.2f}x; {tp["events"]} events, refinement (envelope edges, rates) '
             f'{tp["refine_per_event"] * 1e3:.1f} ms CPU per event.'
         )
