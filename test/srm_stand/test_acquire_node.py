@@ -466,3 +466,24 @@ def test_ack_window_not_below_the_depth_is_refused_in_one_line(tmp_path: Path) -
     )
     assert bad.returncode != 0 and bad.stderr.count('\n') == 1, bad.stderr
     assert "parameter 'ack_window': 64 must be below block_depth (64)" in bad.stderr
+
+
+def test_publisher_depths_follow_the_rates() -> None:
+    """Blocks 2 s of 16 channels at block_duration deep, the decimated streams 2 s of their rate."""
+    import rclpy
+
+    from srm_stand.acquire_node import AcquireNode
+
+    rclpy.init(args=['--ros-args', '-p', 'source:=tcp://127.0.0.1:0', '-p', 'pressure_rate:=2000.0',
+                     '-p', 'block_duration:=0.02'])
+    try:
+        node = AcquireNode()
+        depths = {pub.topic_name: pub.qos_profile.depth for pub in node.publishers}
+        windows = (node.pubs._window, dict(node.pubs._stream_window))
+        node.acq.source.stop()  # never started: only its socket to close
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
+    assert depths['/stand/pressure/block'] == depths['/stand/thrust/block'] == 1600
+    assert depths['/stand/pressure'] == 4000 and depths['/stand/thrust'] == 2000
+    assert windows == (800, {'/stand/pressure': 2000, '/stand/thrust': 1000})
