@@ -334,13 +334,17 @@ class StreamingSTFT:
     def psd_bins(self, frames: np.ndarray, bins: slice | None = None) -> np.ndarray:
         """PSD (Pa^2/Hz) of frames ``(k, nperseg)`` at the bins ``bins`` only (default all).
 
-        The numbers are those of :meth:`psd` (element-wise the same operations), but only
-        the requested bins are squared and scaled: the offline analysis needs the
-        dominant-mode band only. Returns a view of a work buffer, valid until the next call.
+        The numbers are those of :meth:`psd` (to rounding, 1e-15 of a frame's largest bin),
+        but only the requested bins are formed: the offline analysis needs the dominant-mode
+        band only. Returns a view of a work buffer, valid until the next call.
 
         Detrend: the least-squares mean of each frame is subtracted before windowing (the
         7-13 MPa mean would otherwise leave FFT rounding in every bin), the slope after the
         FFT, times the spectrum of the windowed ramp. Both come from :meth:`_trend`.
+
+        With ``bins`` (a contiguous slice clear of the spectrum's ends by the window's taps),
+        a detrend and a cosine-sum window, the window is applied after the FFT as a
+        convolution over those bins only (:meth:`_psd_band`), in cache-sized batches of frames.
         """
         k, n = frames.shape
         if bins is not None and self.config.detrend is not None and self._taps is not None:
