@@ -380,3 +380,27 @@ def test_per_hop_outputs_are_deep_enough_for_bursts(args, depth):
         rclpy.shutdown()
     assert got == {'/analysis/status': depth, '/analysis/spectrum': depth, '/analysis/mean_pressure': depth,
                    '/analysis/response': depth, '/analysis/events': 100}
+
+
+def test_without_firing_blocks_are_held_once(harness, tmp_path):
+    """No /stand/firing at all: the first blocks wait firing_wait for it, once; the later ones
+    are analysed as they come (they were held again for every firing_wait, 0.5 s of lag)."""
+    ch = channel(duration=3.0)
+    bag = write_canonical_bag(tmp_path / 'nofiring', [ch])
+    node = start_node(MODULE, '-p', 'reference:=none', '-p', 'firing_wait:=0.3', '-p', 'idle_timeout:=0.0',
+                      log_dir=tmp_path)
+    try:
+        harness.wait_matched()
+        blocks = list(iter_pressure_blocks(bag))
+        t0 = time.monotonic()
+        for b in blocks:
+            harness.send_blocks([b])
+            harness.spin(0.004)
+        assert time.monotonic() - t0 > 4 * 0.3  # long enough to be held several times
+        frames = (len(blocks) * 200 - 4096) // 1024 + 1
+        harness.spin(20.0, until=lambda: sum(s.frame_index >= 0 for s in harness.statuses) >= frames)
+    finally:
+        assert node.stop() == 0, node.log_path.read_text()
+    log = node.log_path.read_text()
+    assert sum(s.frame_index >= 0 for s in harness.statuses) == frames, log
+    assert log.count('no /stand/firing within 0.3 s of the first block') == 1, log

@@ -156,6 +156,7 @@ class AnalysisNode(GraphNode):
         # Blocks that arrive before /stand/firing (another topic: DDS does not order them)
         # wait for it, so that the record is analysed whole with its motor's reference.
         self._held: list[SampleBlock] = []
+        self._firing_given_up = False  # firing_wait expired once: blocks are no longer held
         self._held_since = 0.0
         latched = QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
@@ -365,19 +366,24 @@ class AnalysisNode(GraphNode):
         return out
 
     def _accept(self, msg: SampleBlock) -> None:
-        """A received block: held for /stand/firing, or on to the analysis."""
-        if self.firing is None and self.firing_wait > 0:
+        """A received block: held for /stand/firing (once per node: a graph without it is not
+        held again and again), or on to the analysis."""
+        if self.firing is None and self.firing_wait > 0 and not self._firing_given_up:
             if not self._held:
                 self._held_since = time.monotonic()
             self._held.append(msg)
             if time.monotonic() - self._held_since <= self.firing_wait:
                 return
-            self.get_logger().warning(
-                f'no {topics.STAND_FIRING.name} within {self.firing_wait:g} s of the first block: '
-                'analysing without the motor (no model reference)')
-            self._release_held()
+            self._give_up_firing()
             return
         self._analyse_block(msg)
+
+    def _give_up_firing(self) -> None:
+        self._firing_given_up = True
+        self.get_logger().warning(
+            f'no {topics.STAND_FIRING.name} within {self.firing_wait:g} s of the first block: '
+            'analysing without the motor (no model reference)')
+        self._release_held()
 
     def _release_held(self) -> None:
         """Analyse the blocks held while waiting for /stand/firing, in arrival order."""
@@ -447,10 +453,7 @@ class AnalysisNode(GraphNode):
 
     def _on_timer(self) -> None:
         if self._held and time.monotonic() - self._held_since > self.firing_wait:
-            self.get_logger().warning(
-                f'no {topics.STAND_FIRING.name} within {self.firing_wait:g} s of the first block: '
-                'analysing without the motor (no model reference)')
-            self._release_held()
+            self._give_up_firing()
         self._check_finished()
         if (
             self._open_data
