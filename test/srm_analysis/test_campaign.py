@@ -67,9 +67,14 @@ def test_reports_of_same_named_firings_do_not_collide(tree: dict[str, Path], tmp
 
 
 def _canonical(rows: list[dict]) -> str:
+    """Rows as sorted JSON, floats to 12 significant digits: the analysis' FFTs and einsum can
+    round the last bits of a decay rate differently in another process (seen: 1e-14 relative)."""
+
     def fix(v):
         if isinstance(v, float) and math.isnan(v):
             return 'nan'
+        if isinstance(v, float):
+            return float(f'{v:.12g}')
         if isinstance(v, dict):
             return {k: fix(x) for k, x in v.items()}
         if isinstance(v, list):

@@ -4,7 +4,9 @@ Finds every bag under the arguments (recursively: shipped bags, imported bags, r
 runs; hidden directories such as ``.NAME.importing-PID`` leftovers or the campaign
 generator's ``.scenarios`` are skipped), runs the per-firing task
 :func:`srm_analysis.campaign_firing.summarise_firing` on each (verification, analysis,
-plateau, action time, impulse, verdict, events, flight ranges), fits the propellants'
+plateau, action time, impulse, verdict, events), then the flight ranges of the usable
+firings, :data:`FLIGHT_CHUNK` per task in one batched integration
+(:func:`srm_analysis.campaign_firing.flight_ranges`), fits the propellants'
 temperature sensitivity per motor and propellant (:mod:`srm_analysis.campaign_fit`), and
 writes ``OUT/index.html`` (self-contained), ``OUT/campaign.csv``, ``OUT/campaign.parquet``
 (when pyarrow is installed), ``OUT/campaign.json``, ``OUT/sensitivity.csv``, the figures
@@ -17,9 +19,10 @@ flight at the first ``--elevations`` value; none with ``--elevations none``). Wi
 Execution: a process pool on all cores by default (``--workers N``), or the same tasks on a
 Dask cluster: ``--dask tcp://host:8786`` (an existing ``dask.distributed`` scheduler) or
 ``--dask local:N`` (a LocalCluster of N worker processes on loopback). The tasks are the
-same pure function of the bag path, so the table is identical whichever runs it. At most
-``2 x workers`` tasks are in flight and each returns a small row, so memory does not grow
-with the bags' size; rows are a few kB each. Progress bar (tqdm) on a terminal.
+same pure functions of the bag path (a flight task: of its fixed list of bag paths), so
+the table is identical whichever runs it. At most ``2 x workers`` tasks are in flight and
+each returns a small row (or the ranges of its firings), so memory does not grow with the
+bags' size or number; rows are a few kB each. Progress bar (tqdm) on a terminal.
 
 Exit status: 0 every firing usable; 3 outputs written but some firings were listed as
 damaged, empty, not a firing or failed (see the page / ``excluded``); 1 nothing to do or a
@@ -59,8 +62,9 @@ __all__ = [
 EXIT_OK, EXIT_FATAL, EXIT_PARTIAL = 0, 1, 3
 #: Firings per flight task: their ranges at every elevation in one batched integration
 #: (:func:`srm_flight.ranges.fly_ranges`; the batch's cost per step hardly grows with its
-#: width). Fixed, so the tasks, hence the rows, are the same whoever runs them.
-FLIGHT_CHUNK = 50
+#: width: ~3.0 s CPU for 50 firings x 2 elevations, ~3.2 s for 100; 200 firings make two
+#: tasks, one per core). Fixed, so the tasks, hence the rows, are the same whoever runs them.
+FLIGHT_CHUNK = 100
 
 
 class CampaignError(AnalysisError):
