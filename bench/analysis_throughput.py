@@ -34,6 +34,7 @@ import scipy.signal  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _report import machine_line, update_section  # noqa: E402
 
+from srm_analysis.modes import mode_bins  # noqa: E402
 from srm_analysis.pipeline import AnalysisConfig, Analyzer  # noqa: E402
 from srm_analysis.smoothing import ModelReference  # noqa: E402
 from srm_analysis.spectra import FrameBuffer, StreamingSTFT  # noqa: E402
@@ -70,7 +71,13 @@ def throughput(seconds: float = 500.0, repeats: int = 5, fs: float = FS) -> dict
     x_all = np.concatenate([x for _, x in data])
     n = x_all.size
     cfg, _ = AnalysisConfig().for_rate(fs)
-    best = {'analyzer': np.inf, 'stft_only': np.inf, 'scipy': np.inf, 'scipy_nodetrend': np.inf}
+    best = {
+        'analyzer': np.inf,
+        'stft_only': np.inf,
+        'band_only': np.inf,
+        'scipy': np.inf,
+        'scipy_nodetrend': np.inf,
+    }
     # per block, the least CPU time over the repeats (summed: 'analyzer_blocks'): a run
     # interrupted by another process's burst on a shared machine costs only that block
     per_block = np.full(len(data) + 1, np.inf)
@@ -109,6 +116,18 @@ def throughput(seconds: float = 500.0, repeats: int = 5, fs: float = FS) -> dict
             for _, view in buf.push(x[None, :]):
                 stft.psd(view[0])
         best['stft_only'] = min(best['stft_only'], time.process_time() - t0)
+        band = mode_bins(
+            stft.nbins,
+            bin_spacing=stft.bin_spacing,
+            band=(cfg.band_low, cfg.band_high),
+            lobe_bins=cfg.lobe_bins,
+        )
+        buf = FrameBuffer(cfg.window_length, cfg.hop)
+        t0 = time.process_time()
+        for _, x in data:
+            for _, view in buf.push(x[None, :]):
+                stft.psd_bins(view[0], band)
+        best['band_only'] = min(best['band_only'], time.process_time() - t0)
         sft = scipy.signal.ShortTimeFFT.from_window(
             'hann', fs, cfg.window_length, cfg.window_length - cfg.hop, fft_mode='onesided2X', scale_to='psd'
         )
@@ -192,9 +211,12 @@ def main() -> int:
             f'{tp["analyzer"]:.3f} | {tp["analyzer_rate"] / 1e6:.1f} |',
             f'| {khz} | the same, sum of each block\'s best CPU time | '
             f'{tp["analyzer_blocks"]:.3f} | {tp["analyzer_blocks_rate"] / 1e6:.1f} |',
-            f'| {khz} | streaming STFT/PSD alone (`FrameBuffer` + `StreamingSTFT.psd`) | '
+            f'| {khz} | streaming STFT/PSD alone, all bins as the live node (`FrameBuffer` + '
+            '`StreamingSTFT.psd`) | '
             f'{tp["stft_only"]:.3f} | '
             f'{tp["stft_only_rate"] / 1e6:.1f} |',
+            f'| {khz} | band-limited PSD alone, as the offline analyzer forms it (`StreamingSTFT.psd_bins`, '
+            f'mode band) | {tp["band_only"]:.3f} | {tp["band_only_rate"] / 1e6:.1f} |',
             f'| {khz} | `scipy.signal.ShortTimeFFT.spectrogram` (same frames, linear detrend) | '
             f'{tp["scipy"]:.3f} | {tp["scipy_rate"] / 1e6:.1f} |',
         ]

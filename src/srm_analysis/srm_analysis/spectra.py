@@ -280,6 +280,7 @@ class StreamingSTFT:
         self._spec: np.ndarray | None = None
         self._out: np.ndarray | None = None
         self._out2: np.ndarray | None = None
+        self._span: np.ndarray | None = None  # the band path's offset span (psd_bins)
         self._basis_raw = np.ascontiguousarray(
             scipy.fft.rfft(self.window[:, None] * basis, axis=0).T
         )  # unscaled
@@ -388,9 +389,23 @@ class StreamingSTFT:
         the taps' convolution on those bins, the slope removed after (see :meth:`psd_bins`).
 
         Equal to the time-domain path to rounding (relative 1e-15 of the frame's largest bin).
+
+        Frames cut from one span every ``hop`` samples (:class:`FrameBuffer`) and bins clear of
+        bin 0 by the taps: a constant removed from the span (the middle frame's mean, once per
+        sample, not once per frame and sample) takes the mean's place: a constant changes
+        bin 0 of an unwindowed DFT only, and each frame's exact mean is left in the FFT's
+        rounding only (its own least-squares mean and slope still come from :meth:`_trend`).
         """
         k, n = frames.shape
         g = min(k, self._group)
+        hop, item = self.config.hop, frames.itemsize
+        spanned = (
+            b0 - (len(taps) - 1) >= 1
+            and frames.strides[1] == item
+            and (k == 1 or frames.strides[0] == hop * item)
+        )
+        if spanned and (self._span is None or self._span.size < (g - 1) * hop + n):
+            self._span = np.empty((g - 1) * hop + n)
         if self._work is None or self._work.shape[0] < g or self._out is None or self._out.shape[0] < k:
             self._work = np.empty((max(g, k if self._work is None else self._work.shape[0]), n))
             self._spec = np.empty((self._work.shape[0], self.nbins), dtype=np.complex128)
@@ -405,8 +420,16 @@ class StreamingSTFT:
         scale = self._psd_scale[b0 : b0 + nb]
         for a in range(0, k, g):
             e = min(k, a + g)
-            tmp = self._work[: e - a]
-            np.subtract(frames[a:e], mean[a:e, None], out=tmp)
+            if spanned:
+                assert self._span is not None
+                size = (e - a - 1) * hop + n
+                src = np.lib.stride_tricks.as_strided(frames[a:], shape=(size,), strides=(item,))
+                span = self._span[:size]
+                np.subtract(src, mean[(a + e - 1) // 2], out=span)
+                tmp = np.lib.stride_tricks.as_strided(span, shape=(e - a, n), strides=(hop * item, item))
+            else:
+                tmp = self._work[: e - a]
+                np.subtract(frames[a:e], mean[a:e, None], out=tmp)
             x = np.fft.rfft(tmp, axis=-1, out=self._spec[: e - a])
             sp = x[:, b0 : b0 + nb] * taps[0]
             for j in range(1, m + 1):
