@@ -603,7 +603,12 @@ def test_fly_skip_damaged_inside_and_outside_the_burn(bags: dict[str, Path], tmp
     assert fly_main(['--thrust', str(outside), '--elevation', '45', '--skip-damaged']) == 0
     assert 'damaged data outside the burn skipped' in capsys.readouterr().out
     assert fly_main(['--thrust', str(outside), '--elevation', '45']) == 1     # without it: refused
-    assert "'srm record --recover" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "'srm record --recover" in err and 'or add --skip-damaged' in err
+    from srm_flight.dispersion_cli import dispersion_main  # no --skip-damaged there: not offered
+    assert dispersion_main(['--thrust', str(inside), '--elevation', '45', '--n', '4']) == 1
+    err = capsys.readouterr().err
+    assert 'damaged data at record time' in err and '--skip-damaged' not in err
 
 
 def test_import_skip_damaged_writes_the_gap_and_says_so(bags: dict[str, Path], tmp_path: Path,

@@ -76,11 +76,12 @@ def fly(thrust: str, elevation_deg: float, rocket: str = 'r127', *, motor: str |
 
 
 def fly_curve(thrust: str, elevation_deg: float, rocket: str = 'r127', *, motor: str | None = None,
-              damaged: list[Any] | None = None) -> tuple[FlightResult, ThrustCurve]:
-    """:func:`fly`, also returning the thrust curve flown (its ``damage`` with ``damaged``)."""
+              damaged: list[Any] | None = None, skip_hint: bool = False) -> tuple[FlightResult, ThrustCurve]:
+    """:func:`fly`, also returning the thrust curve flown (its ``damage`` with ``damaged``;
+    ``skip_hint``: see :func:`srm_flight.thrust.load_thrust`)."""
     check_elevation(elevation_deg)
     r = load_rocket(rocket)
-    curve = load_thrust(thrust, motor=motor, damaged=damaged)
+    curve = load_thrust(thrust, motor=motor, damaged=damaged, skip_hint=skip_hint)
     return simulate(r, curve, elevation_deg=elevation_deg), curve
 
 
@@ -158,7 +159,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.simplefilter('always')
         try:
             result, curve = fly_curve(ns.thrust, ns.elevation, ns.rocket, motor=ns.motor,
-                                      damaged=[] if ns.skip_damaged else None)
+                                      damaged=[] if ns.skip_damaged else None, skip_hint=True)
         except FlightError as exc:
             _report_warnings(caught, 'srm fly')
             print(f'srm fly: {exc}', file=sys.stderr)

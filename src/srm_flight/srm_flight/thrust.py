@@ -556,6 +556,7 @@ def load_thrust(
     ignition_fraction: float = 0.02,
     motor: str | None = None,
     damaged: list[Any] | None = None,
+    skip_hint: bool = False,
 ) -> ThrustCurve:
     """Load a thrust source: canonical bag directory, ``.csv`` or RASP ``.eng`` file.
 
@@ -577,6 +578,9 @@ def load_thrust(
         (``--skip-damaged``): damaged chunks are skipped, their
         ``srm_stand.integrity.DamagedSpan`` appended, the holes bridged linearly and
         assessed in :attr:`ThrustCurve.damage` (:class:`ThrustDamage`).
+    skip_hint : bool
+        Keep the damage message's "or add --skip-damaged" ending (only ``srm fly`` itself has
+        the option; ``compare``, ``dispersion`` and others do not).
 
     Raises
     ------
@@ -594,7 +598,9 @@ def load_thrust(
                 damaged=damaged,
             )
         except BagError as exc:
-            raise ThrustDataError(str(exc)) from None
+            from srm_stand.integrity import SKIP_HINT
+
+            raise ThrustDataError(str(exc) if skip_hint else str(exc).replace(SKIP_HINT, '')) from None
     if not path.exists():
         raise ThrustDataError(f'{name}: thrust source not found')
     suffix = path.suffix.lower()

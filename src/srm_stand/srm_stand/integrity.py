@@ -51,6 +51,7 @@ from srm_stand.errors import BagError, DamagedBagError
 
 __all__ = [
     'MAGIC',
+    'SKIP_HINT',
     'BagVerification',
     'DamagedSpan',
     'FileSalvage',
@@ -91,6 +92,8 @@ _DATA_END_PATTERN = re.compile(rb'\x0f\x04\x00\x00\x00\x00\x00\x00\x00', re.DOTA
 _DATA_END_BYTES = b'\x0f\x04' + bytes(7)
 _MAX_CHUNK = 1 << 32
 _BATCH_BYTES = 4 << 20   # chunks checked together in one vectorised pass
+#: the end of a reader's damage message; commands without ``--skip-damaged`` remove it
+SKIP_HINT = ', or add --skip-damaged to go on without it'
 _HINT_VERIFY = "'srm verify {bag}' lists every damaged span"
 _HINT_RECOVER = "'srm record --recover {bag}' salvages the intact messages (keeps the original as .orig)"
 
@@ -159,7 +162,7 @@ def damage_message(bag: str | Path, spans: Sequence[DamagedSpan], origin_ns: int
     text = (f'{bag}: damaged data at {first.describe(origin_ns)}{more}; '
             f'{_HINT_VERIFY.format(bag=bag)}, {_HINT_RECOVER.format(bag=bag)}')
     if skip_hint:
-        text += ', or add --skip-damaged to go on without it'
+        text += SKIP_HINT
     return text
 
 
