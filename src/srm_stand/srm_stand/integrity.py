@@ -708,13 +708,17 @@ def verify_mcap_file(path: Path, *, decode: bool = True, jobs: int = 1,
                      parallel_min: int = 256 << 20) -> FileVerification:
     """Walk every record of one MCAP file (not trusting its summary).
 
-    ``jobs`` > 1 and a file of at least ``parallel_min`` bytes with an intact summary: the
+    ``jobs`` > 1 (0: the idle cores, :func:`_idle_cores`) and a file of at least
+    ``parallel_min`` bytes with an intact summary: the
     file is cut at chunk boundaries into ``jobs`` parts walked in parallel processes (the
     data-section CRC is combined from the parts); any damage found makes it walk the whole
     file again in one process, so damaged ranges are always reported the same way.
     """
     path = Path(path)
-    if jobs > 1 and path.stat().st_size >= parallel_min:
+    big = path.stat().st_size >= parallel_min
+    if jobs == 0:        # automatic: the cores idle right now, for a file worth splitting
+        jobs = _idle_cores() if big else 1
+    if jobs > 1 and big:
         got = _verify_parallel(path, decode=decode, jobs=jobs)
         if got is not None:
             return got
@@ -1492,9 +1496,25 @@ def _expand(paths: Sequence[Path]) -> list[Path]:
     return out
 
 
-def _idle_cores() -> int:
-    """Cores not busy right now (1-minute load average): parts of one big file run on those."""
+def _cpu_idle_ticks() -> tuple[int, int]:
+    """(idle + iowait, total) jiffies of all CPUs from ``/proc/stat``."""
+    with open('/proc/stat') as f:
+        fields = [int(x) for x in f.readline().split()[1:]]
+    return fields[3] + fields[4], sum(fields[:8])
+
+
+def _idle_cores(sample: float = 0.1) -> int:
+    """Cores idle right now (``/proc/stat`` over ``sample`` s; else the 1-minute load
+    average): the parts of one big file run on those."""
+    import time
+
     cores = os.cpu_count() or 1
+    with contextlib.suppress(OSError, ValueError, IndexError):
+        idle0, total0 = _cpu_idle_ticks()
+        time.sleep(sample)
+        idle1, total1 = _cpu_idle_ticks()
+        if total1 > total0:
+            return max(1, min(cores, round(cores * (idle1 - idle0) / (total1 - total0))))
     with contextlib.suppress(OSError, AttributeError):
         return max(1, min(cores, round(cores - os.getloadavg()[0])))
     return cores
@@ -1513,8 +1533,8 @@ def verify_main(argv: Sequence[str] | None = None) -> int:
                         help='bag directories or .mcap/.db3 files')
     parser.add_argument('--json', action='store_true', help='one JSON object keyed by bag')
     parser.add_argument('-j', '--jobs', type=int, default=0,
-                        help='parallel processes (default: all cores for several bags, the idle cores for '
-                        'the parts of one big file)')
+                        help='parallel processes (default: all cores for several bags, the cores idle at '
+                        'the start for the parts of one big file)')
     parser.add_argument('--no-decode', action='store_true', help='skip the per-message CDR checks (faster)')
     parser.add_argument('-q', '--quiet', action='store_true', help='no progress bar')
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
@@ -1530,7 +1550,7 @@ def verify_main(argv: Sequence[str] | None = None) -> int:
     results: dict[str, BagVerification | str] = {}
     if jobs == 1:
         for name in names:
-            results[name] = _verify_one(name, not args.no_decode, args.jobs or _idle_cores())
+            results[name] = _verify_one(name, not args.no_decode, args.jobs)   # 0: idle cores
             if bar is not None:
                 bar.update(1)
     else:
