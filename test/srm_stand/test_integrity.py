@@ -774,3 +774,38 @@ def test_report_skip_damaged_shades_the_span_and_marks_the_flight_incomplete(bag
     assert 'DAMAGED, skipped (a gap, shaded grey): record time' in page
     assert 'INCOMPLETE: damaged thrust data inside the burn, bridged linearly' in page
     assert 'must not be taken for a measured flight' in page
+
+
+def test_import_skip_damaged_per_sample_topic(tmp_path: Path) -> None:
+    """FluidPressure (one message per sample, no index): the rate comes from the intact runs
+    around the hole, which becomes a gap of the right length; every other sample is kept."""
+    from srm_stand.daq_import import import_source
+    from srm_stand.errors import DaqImportError
+
+    ts = bag_io.typestore()
+    fp, hdr, stamp_t = (ts.types[n] for n in ('sensor_msgs/msg/FluidPressure', 'std_msgs/msg/Header',
+                                                'builtin_interfaces/msg/Time'))
+    rate, n = 2000.0, 3000
+    values = 5e6 + 1e5 * np.sin(np.arange(n) / 7.0)
+    src = tmp_path / 'fp'
+    with BagRecorder(src, chunk_size=16 * 1024) as rec:
+        tid = rec.add_topic('/stand/pressure', 'sensor_msgs/msg/FluidPressure')
+        for k in range(n):
+            t = 1_000_000_000 + round(k * 1e9 / rate)
+            m = fp(header=hdr(stamp=stamp_t(sec=t // 10**9, nanosec=t % 10**9), frame_id='head_end'),
+                   fluid_pressure=float(values[k]), variance=0.0)
+            rec.write(tid, t, ts.serialize_cdr(m, 'sensor_msgs/msg/FluidPressure'))
+    case = tmp_path / 'case'
+    chunk = _zero_chunk(src, case, 3)
+    lost = len(chunk['messages'])
+    with pytest.raises(DaqImportError, match=rf"{case}: damaged data at record time .*srm record --recover"):
+        import_source(case, tmp_path / 'refused')
+    spans: list = []
+    out = import_source(case, tmp_path / 'imported', damaged=spans)
+    assert len(spans) == 1
+    (ch,) = bag_io.read_channels(out).values()
+    assert ch.sample_rate == pytest.approx(rate, rel=1e-9)
+    assert ch.gaps == [(ch.gaps[0][0], lost)] and len(ch.samples) == n
+    keep = ~np.isnan(ch.samples)
+    assert np.count_nonzero(keep) == n - lost
+    assert np.array_equal(ch.samples[keep], np.delete(values, np.arange(ch.gaps[0][0], ch.gaps[0][0] + lost)))
