@@ -66,9 +66,9 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault('ROS_DOMAIN_ID', str(60 + os.getpid() % 30))
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     import rclpy
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    from srm_interfaces.msg import InstabilityEvent, InstabilityStatus, SampleBlock
+    from srm_interfaces.msg import FiringInfo, InstabilityEvent, InstabilityStatus, SampleBlock
 
     node_proc = subprocess.Popen(
         [
@@ -88,6 +88,14 @@ def main(argv: list[str] | None = None) -> int:
     node = rclpy.create_node('analysis_latency_bench')
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(SampleBlock, '/stand/pressure/block', qos)
+    # /stand/firing first, latched, as the replay and the acquisition node publish it: without
+    # it the node holds the first blocks for up to firing_wait (0.5 s) waiting for the firing,
+    # and the first statuses come that much late
+    latched = QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+    )
+    firing_pub = node.create_publisher(FiringInfo, '/stand/firing', latched)
+    firing_pub.publish(FiringInfo(description='analysis_latency bench (no motor)'))
     received: list[tuple[float, int]] = []
 
     def on_status(msg: InstabilityStatus) -> None:
@@ -112,7 +120,9 @@ def main(argv: list[str] | None = None) -> int:
     node.create_subscription(InstabilityEvent, '/analysis/events', on_event, events_qos)
     deadline = time.monotonic() + 30.0
     while time.monotonic() < deadline and (
-        pub.get_subscription_count() == 0 or node.count_publishers('/analysis/status') == 0
+        pub.get_subscription_count() == 0
+        or firing_pub.get_subscription_count() == 0
+        or node.count_publishers('/analysis/status') == 0
     ):
         rclpy.spin_once(node, timeout_sec=0.05)
     rclpy.spin_once(node, timeout_sec=1.0)
