@@ -83,6 +83,10 @@ PARAMETERS: dict[str, tuple[Any, str, tuple[float, float] | None]] = {
     'start_paused': (False, 'Begin paused (resume with the resume service).', None),
     'skip_damaged': (False, 'Play around damaged chunks of the bag (each a gap, logged) instead of refusing '
                      'a damaged bag (srm verify / srm record --recover).', None),
+    'pressure_unit': ('Pa', 'Unit of a numeric (std_msgs Float64/Float32MultiArray/Float64) pressure topic '
+                      'played as SampleBlocks: Pa, kPa, MPa, bar or psi (FluidPressure is Pa).', None),
+    'pressure_plausibility': (True, 'Refuse such a topic whose values are implausible for pressure_unit '
+                              '(peak outside 1 kPa..60 MPa).', None),
     'topics': ([], 'Bag topics to play (empty = all).', None),
     'exclude_topics': ([], 'Bag topics not to play.', None),
     'remap': ([], "Bag topic renames, 'from:=to' each (--ros-args -r also works).", None),
@@ -139,7 +143,9 @@ class ReplayNode(GraphNode):
         p = self._params = {name: self._value(name) for name in PARAMETERS}
         if not p['bag']:
             raise ReplayError("parameter 'bag': no bag given (-p bag:=PATH)")
-        self.bag = ReplayBag(p['bag'], skip_damaged=p['skip_damaged'], on_damage=self._skipped_damage)
+        self.bag = ReplayBag(p['bag'], skip_damaged=p['skip_damaged'], on_damage=self._skipped_damage,
+                             pressure_unit=p['pressure_unit'],
+                             pressure_plausibility=p['pressure_plausibility'])
         self.finished = self.done  # set when playback ended (the spin loop then stops)
         self._stop = threading.Event()
         self._cond = threading.Condition()
