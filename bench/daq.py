@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _report import machine_line, update_section
@@ -69,13 +70,18 @@ def _signal(n_ch: int, fs: float, seconds: float = 1.0) -> np.ndarray:
 class Graph:
     """``srm run --source`` in a child process."""
 
-    def __init__(self, port: int, out: Path, args: list[str], params: dict[str, object]) -> None:
+    def __init__(
+        self, port: int, out: Path, args: list[str], params: dict[str, object],
+        analysis: dict[str, object] | None = None,
+    ) -> None:
         out.mkdir(parents=True, exist_ok=True)
         pfile = out / 'params.yaml'
-        pfile.write_text(
-            'acquire_node:\n  ros__parameters:\n'
-            + ''.join(f'    {k}: {json.dumps(v)}\n' for k, v in params.items())
-        )
+        text = 'acquire_node:\n  ros__parameters:\n' + ''.join(
+            f'    {k}: {json.dumps(v)}\n' for k, v in params.items())
+        if analysis:
+            text += 'analysis_node:\n  ros__parameters:\n' + ''.join(
+                f'    {k}: {json.dumps(v)}\n' for k, v in analysis.items())
+        pfile.write_text(text)
         self.log = (out / 'graph.log').open('w')
         self.proc = subprocess.Popen(
             [
@@ -338,7 +344,10 @@ def _latency(
     }
 
 
-def graph_run(seconds: float, out: Path, block: float = 0.01, frame: float = 0.01) -> dict[str, object]:
+def graph_run(
+    seconds: float, out: Path, block: float = 0.01, frame: float = 0.01,
+    analysis: dict[str, object] | None = None,
+) -> dict[str, object]:
     fs, n_ch = 100e3, 8
     port = _port()
     timing_file = out / 'timing.npz'
@@ -352,6 +361,7 @@ def graph_run(seconds: float, out: Path, block: float = 0.01, frame: float = 0.0
             'idle_timeout': 30.0,
             'block_duration': block,
         },
+        analysis,
     )
     probe = None
     rss: list[tuple[float, dict[str, float]]] = []
@@ -383,6 +393,8 @@ def graph_run(seconds: float, out: Path, block: float = 0.01, frame: float = 0.0
     acq = json.loads((out / 'acq.json').read_text())
     timing = dict(np.load(timing_file))
     lat = _latency(probe.rows if probe else [], timing, sent['t0_ns'], fs, round(block * fs))
+    if probe:  # the raw receipts, for a look at the latency against time
+        np.save(out / 'statuses.npy', np.array([r[1:] for r in probe.rows], dtype=np.int64))
     # the acquisition node's own share: last sample of a block due at the sender -> block published
     own = (
         np.concatenate(
@@ -508,6 +520,10 @@ def main() -> int:
     ap.add_argument('--ingest-block', type=float, default=0.05, help='block_duration of the ingest runs, s')
     ap.add_argument('--udp-seconds', type=float, default=20.0)
     ap.add_argument('--skip', action='append', default=[], choices=('graph', 'ingest', 'udp'))
+    ap.add_argument(
+        '--analysis-param', action='append', default=[], metavar='NAME=YAML',
+        help='an analysis_node parameter for the graph run (repeatable)',
+    )
     ap.add_argument('--note', default='', help='a sentence about the machine load, put into the doc')
     ap.add_argument(
         '--no-doc', action='store_true', help='print the figures only (docs/benchmarks.md untouched)'
@@ -520,12 +536,15 @@ def main() -> int:
     lines += [
         '',
         f'Command: `python bench/daq.py --duration {args.duration:g} --graph-block {args.graph_block:g} '
-        f'--ingest-seconds {args.ingest_seconds:g} --udp-seconds {args.udp_seconds:g}`.',
+        f'--ingest-seconds {args.ingest_seconds:g} --udp-seconds {args.udp_seconds:g}'
+        + ''.join(f' --analysis-param {a}' for a in args.analysis_param) + '`.',
         '',
     ]
     result: dict[str, object] = {}
     if 'graph' not in args.skip:
-        r = graph_run(args.duration, tmp / 'graph', block=args.graph_block, frame=args.graph_block)
+        analysis = {k: yaml.safe_load(v) for k, v in (a.split('=', 1) for a in args.analysis_param)}
+        r = graph_run(args.duration, tmp / 'graph', block=args.graph_block, frame=args.graph_block,
+                      analysis=analysis)
         result['graph'] = r
         a, lat, s = r['acq'], r['latency'], r['sent']
         zero = a['samples'] == s['samples'] * 8 and a['samples_missing'] == 0 and a['frames_lost'] == 0
