@@ -809,3 +809,17 @@ def test_import_skip_damaged_per_sample_topic(tmp_path: Path) -> None:
     keep = ~np.isnan(ch.samples)
     assert np.count_nonzero(keep) == n - lost
     assert np.array_equal(ch.samples[keep], np.delete(values, np.arange(ch.gaps[0][0], ch.gaps[0][0] + lost)))
+
+
+def test_mapped_file_keeps_the_error_that_ends_its_block(tmp_path: Path) -> None:
+    """A numpy view of the map still alive in the traceback (as when a damaged chunk stops a
+    walk) must not turn the real error into mmap's BufferError at close (seen in a campaign:
+    'srm verify failed (BufferError: cannot close exported pointers exist)')."""
+    from srm_stand.integrity import _Mapped
+
+    path = tmp_path / 'f.bin'
+    path.write_bytes(bytes(range(64)))
+    with pytest.raises(DamagedBagError, match='the real damage'), _Mapped(path) as mm:
+        view = np.frombuffer(mm, dtype=np.uint8)
+        assert view[3] == 3
+        raise DamagedBagError('the real damage')

@@ -378,7 +378,11 @@ class _Mapped:
 
     def __exit__(self, *exc: object) -> None:
         if self._mm is not None:
-            self._mm.close()
+            # BufferError: numpy views of the map are still alive (e.g. in the traceback of
+            # the error that ends the with-block, which must not be replaced by this one): the
+            # map is closed when the last of them goes
+            with contextlib.suppress(BufferError):
+                self._mm.close()
         self._f.close()
 
 
