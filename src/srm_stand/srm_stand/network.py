@@ -329,20 +329,27 @@ def _is_ours(path: str) -> bool:
     return name in (LOCAL_PROFILE_NAME, 'fastdds_replay.xml') or name.startswith(_LAB_PROFILE_PREFIX)
 
 
-def lab_profile_xml(interface: str) -> str:
-    """Fast DDS profile of the lab mode: shared memory + UDPv4 on ``interface`` only."""
-    iface = str(ipaddress.IPv4Address(interface))
+def _profile_head(comment: str) -> str:
+    """XML prolog, ``comment`` and the shared-memory transport that both lab profiles open with."""
     return f"""<?xml version="1.0" encoding="UTF-8" ?>
-<!-- Written by srm_stand.network for the lab-network mode (docs/network.md): shared memory
-     between the nodes of this host, UDPv4 on {iface} only. Discovery goes through the
-     discovery server (ROS_DISCOVERY_SERVER, ROS_SUPER_CLIENT): no multicast. -->
+<!-- {comment} -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
       <transport_id>srm_shm</transport_id>
       <type>SHM</type>
     </transport_descriptor>
-    <transport_descriptor>
+"""
+
+
+def lab_profile_xml(interface: str) -> str:
+    """Fast DDS profile of the lab mode: shared memory + UDPv4 on ``interface`` only."""
+    iface = str(ipaddress.IPv4Address(interface))
+    head = _profile_head(
+        'Written by srm_stand.network for the lab-network mode (docs/network.md): shared memory\n'
+        f'     between the nodes of this host, UDPv4 on {iface} only. Discovery goes through the\n'
+        '     discovery server (ROS_DISCOVERY_SERVER, ROS_SUPER_CLIENT): no multicast.')
+    return head + f"""    <transport_descriptor>
       <transport_id>srm_udp_lab</transport_id>
       <type>UDPv4</type>
       <interfaceWhiteList>
@@ -418,17 +425,11 @@ def tls_profile_xml(interface: str, server: tuple[str, int], keystore: Path, enc
           </discoveryServersList>
         </discovery_config>
       </builtin>"""
-    return f"""<?xml version="1.0" encoding="UTF-8" ?>
-<!-- Written by srm_stand.network for the lab-network mode with mutual TLS (docs/network.md):
-     TCPv4 + TLS on {iface} only, certificate of enclave {enclave}; peers must present a
-     certificate of the same identity CA. Shared memory between the nodes of this host. -->
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <transport_descriptors>
-    <transport_descriptor>
-      <transport_id>srm_shm</transport_id>
-      <type>SHM</type>
-    </transport_descriptor>
-    <transport_descriptor>
+    head = _profile_head(
+        'Written by srm_stand.network for the lab-network mode with mutual TLS (docs/network.md):\n'
+        f'     TCPv4 + TLS on {iface} only, certificate of enclave {enclave}; peers must present a\n'
+        '     certificate of the same identity CA. Shared memory between the nodes of this host.')
+    return head + f"""    <transport_descriptor>
       <transport_id>srm_tls</transport_id>
       <type>TCPv4</type>
       <listening_ports><port>{listen}</port></listening_ports>

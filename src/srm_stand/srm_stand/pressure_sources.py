@@ -259,6 +259,22 @@ def iter_pressure_blocks(
         reader.close()
 
 
+def _pending_block(topic: str, *, frame_id: str, fs: float, t0_ns: int, first: int,
+                   samples: list[float]) -> bag_io.Block:
+    """A pressure SampleBlock (Pa) of per-sample values gathered from ``topic``: sample
+    ``first`` of the record is stamped ``t0_ns + first / fs``."""
+    return bag_io.Block(
+        stamp_ns=int(t0_ns + round(first * (1e9 / fs))),
+        sensor_id=sensor_id_for(topic, frame_id),
+        frame_id=frame_id,
+        quantity='pressure',
+        unit='Pa',
+        sample_rate=fs,
+        first_index=first,
+        samples=np.asarray(samples, dtype=np.float64),
+    )
+
+
 def _std_blocks(
     path: str | Path,
     reader: Any,
@@ -329,16 +345,8 @@ def _std_blocks(
         nonlocal pend
         if pend:
             assert t0 is not None
-            yield bag_io.Block(
-                stamp_ns=int(t0 + round(pend_first * period_ns)),
-                sensor_id=sensor_id_for(src.topic, pend_frame),
-                frame_id=pend_frame,
-                quantity='pressure',
-                unit='Pa',
-                sample_rate=fs,
-                first_index=pend_first,
-                samples=np.asarray(pend, dtype=np.float64),
-            )
+            yield _pending_block(src.topic, frame_id=pend_frame, fs=fs, t0_ns=t0, first=pend_first,
+                                 samples=pend)
             pend = []
 
     for log_ns, stamp, frame, vals in all_messages():
@@ -419,16 +427,8 @@ class SampleBlockStream:
         nxt: int | None = None
 
         def block(log_ns: int) -> tuple[str, int, bytes]:
-            b = bag_io.Block(
-                stamp_ns=int(self.t0_ns + round(first * period_ns)),
-                sensor_id=sensor_id_for(src.topic, frame),
-                frame_id=frame,
-                quantity='pressure',
-                unit='Pa',
-                sample_rate=fs,
-                first_index=first,
-                samples=np.asarray(pend, dtype=np.float64),
-            )
+            b = _pending_block(src.topic, frame_id=frame, fs=fs, t0_ns=self.t0_ns, first=first,
+                               samples=pend)
             raw = ts.serialize_cdr(bag_io.block_to_msg(b), bag_io.SAMPLE_BLOCK_TYPE)
             return bag_io.PRESSURE_BLOCK_TOPIC, log_ns, bytes(raw)
 
