@@ -84,6 +84,9 @@ def test_bad_input_one_line_connection_closed_others_served(payload: bytes, expe
         good = DaqSender(acq.url, CH)
         for k in range(5):
             good.send(_signal(k))
+        # The good session must hold the receiver before the bad one connects: on a loaded
+        # machine its HELLO may still sit unread in the socket, and the bad HELLO would win.
+        wait_for(lambda: acq.assembler.session_id == good.session_id, what='good session')
         bad = _raw_connect(acq.url)
         bad.sendall(payload)
         if 'truncated' in expected:
@@ -193,10 +196,15 @@ def test_tcp_reconnect_counts_exactly_what_was_lost(lost: int) -> None:
         for k in range(10 + lost, 20):
             tx.send(_signal(k))
         tx.close()
-        wait_for(
-            lambda: acq.stats()['sessions'] >= 1 and acq.assembler.session_id is None and acq.wait_idle(0.1),
-            what='BYE',
-        )
+        try:
+            wait_for(
+                lambda: acq.stats()['sessions'] >= 1
+                and acq.assembler.session_id is None
+                and acq.wait_idle(0.1),
+                what='BYE',
+            )
+        except AssertionError:  # what the receiver saw, for the record
+            raise AssertionError(f'{acq.stats()} {sink.texts()} {acq.assembler.session_id}') from None
     finally:
         acq.stop()
     s = acq.stats()
@@ -206,6 +214,58 @@ def test_tcp_reconnect_counts_exactly_what_was_lost(lost: int) -> None:
     if lost:
         g = next(g for g in sink.gaps if g.sensor_id == 'p_head')
         assert (g.index, g.missing, g.frames) == (2000, 600, 3)
+
+
+def _captured_connections(n_first: int, n_second: int, session_id: int) -> list[bytes]:
+    """The bytes a DaqSender writes on its connection and on its reconnect (captured by a
+    plain TCP listener that reads each connection to its end)."""
+    lst = socket.create_server(('127.0.0.1', 0))
+    got: list[bytes] = []
+
+    def serve() -> None:
+        for _ in range(2):
+            conn, _ = lst.accept()
+            got.append(_reply(conn))
+            conn.close()
+
+    import threading
+
+    t = threading.Thread(target=serve, daemon=True)
+    t.start()
+    tx = DaqSender(f'tcp://127.0.0.1:{lst.getsockname()[1]}', CH, session_id=session_id)
+    for k in range(n_first):
+        tx.send(_signal(k))
+    tx.drop_connection()
+    tx.connect()
+    for k in range(n_first, n_first + n_second):
+        tx.send(_signal(k))
+    tx.close()
+    t.join(10)
+    lst.close()
+    return got
+
+
+def test_reconnect_read_before_the_old_connection_resumes_after_it() -> None:
+    # A sender reconnects at once; the receiver reads the new connection's HELLO before the old
+    # connection's frames (a loaded machine): the new one waits, the old frames come first.
+    first, second = _captured_connections(5, 5, 0x5EED)
+    acq, sink = _acq(hello_timeout=5.0)
+    try:
+        old = _raw_connect(acq.url)
+        new = _raw_connect(acq.url)
+        new.sendall(second)  # its HELLO is read first ...
+        time.sleep(0.3)
+        old.sendall(first)  # ... the old connection's frames only now
+        old.shutdown(socket.SHUT_WR)
+        new.shutdown(socket.SHUT_WR)
+        _reply(old), _reply(new)
+        wait_for(lambda: acq.assembler.session_id is None and acq.wait_idle(0.1), what='BYE')
+    finally:
+        acq.stop()
+    s = acq.stats()
+    assert (s['gaps'], s['samples_missing'], s['frames_lost'], s['frames_duplicate']) == (0, 0, 0, 0), (
+        s, sink.texts())
+    np.testing.assert_array_equal(sink.samples('p_head'), 1e6 + np.arange(2000))
 
 
 def test_udp_loss_counted_exactly() -> None:

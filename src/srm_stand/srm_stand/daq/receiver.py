@@ -190,6 +190,11 @@ class TcpReceiver(_Base):
     session's connection (a reconnect). Any other second sender is refused with an ERROR
     frame ``another sender is streaming ...`` and closed.
 
+    Connections from one host are taken in the order they were accepted: a connection's first
+    frame waits (at most ``hello_timeout``) until every earlier connection from that host has
+    read its own, so that a sender reconnecting at once, whose old connection still holds
+    frames the receiver has not read, resumes after them instead of cutting them off.
+
     Parameters
     ----------
     queue : IngestQueue
@@ -208,6 +213,8 @@ class TcpReceiver(_Base):
         self._lock = threading.Lock()
         self._active: tuple[int, socket.socket, str] | None = None  # (session_id, conn, peer)
         self._done: dict[int, threading.Event] = {}
+        # accepted connections still before their first frame: (host, accept number, first frame read)
+        self._opening: list[tuple[str, int, threading.Event]] = []
         #: a reconnecting session waits this long for its old connection to drain, s
         self.takeover_wait = 1.0
         self.connections = 0
@@ -242,21 +249,39 @@ class TcpReceiver(_Base):
                 return
             self.connections += 1
             peer = f'tcp://{addr[0]}:{addr[1]}'
+            opened = threading.Event()
+            with self._lock:
+                self._opening.append((addr[0], self.connections, opened))
             t = threading.Thread(
-                target=self._serve, args=(conn, peer), name=f'daq-tcp-{addr[1]}', daemon=True
+                target=self._serve, args=(conn, peer, opened), name=f'daq-tcp-{addr[1]}', daemon=True
             )
             t.start()
             self._threads = [x for x in self._threads if x.is_alive()] + [t]
 
-    def _serve(self, conn: socket.socket, peer: str) -> None:
+    def _serve(self, conn: socket.socket, peer: str, opened: threading.Event) -> None:
         done = self._done[id(conn)] = threading.Event()
         try:
-            self._serve_conn(conn, peer)
+            self._serve_conn(conn, peer, opened)
         finally:
+            self._opened(opened)
             done.set()
             self._done.pop(id(conn), None)
 
-    def _serve_conn(self, conn: socket.socket, peer: str) -> None:
+    def _opened(self, opened: threading.Event) -> None:
+        """This connection has read its first frame (or ended): later ones may go on."""
+        opened.set()
+        with self._lock:
+            self._opening = [o for o in self._opening if o[2] is not opened]
+
+    def _wait_earlier(self, opened: threading.Event, deadline: float) -> None:
+        """Wait until the earlier connections from this one's host have read their first frame."""
+        with self._lock:
+            mine = next((o for o in self._opening if o[2] is opened), None)
+            earlier = [o[2] for o in self._opening if mine is not None and o[0] == mine[0] and o[1] < mine[1]]
+        for ev in earlier:
+            ev.wait(max(0.0, deadline - time.monotonic()))
+
+    def _serve_conn(self, conn: socket.socket, peer: str, opened: threading.Event) -> None:
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         conn.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         session: int | None = None
@@ -278,6 +303,7 @@ class TcpReceiver(_Base):
 
         try:
             conn.settimeout(self.hello_timeout)
+            deadline = time.monotonic() + self.hello_timeout
             try:
                 first = read_frame(exact, None)
             except TimeoutError:
@@ -285,6 +311,7 @@ class TcpReceiver(_Base):
                     conn, peer, f'sent nothing for {self.hello_timeout:g} s (no HELLO); connection closed'
                 )
                 return
+            self._wait_earlier(opened, deadline)
             if not isinstance(first, Hello):
                 raise DaqProtocolError(f'first frame is {type(first).__name__.upper()}, expected HELLO')
             with self._lock:
@@ -301,6 +328,7 @@ class TcpReceiver(_Base):
                     return
                 if act is None:
                     self._active = (first.session_id, conn, peer)
+            self._opened(opened)  # registered (or taking over): later connections may go on
             if act is not None:
                 # Reconnect of the streaming session: let the old connection deliver what it still
                 # holds (a sender that closed it), or cut it after takeover_wait (a dead half-open one).
