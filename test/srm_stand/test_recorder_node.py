@@ -144,6 +144,8 @@ def test_record_then_sigint(tmp_path, ros_node):
     rec = _start(tmp_path, bag, ns)
     try:
         _wait_subscribed(pubs)
+        # the default nice 5: the recorder's disk writes yield to the live analysis
+        assert os.getpriority(os.PRIO_PROCESS, rec.proc.pid) == os.getpriority(os.PRIO_PROCESS, 0) + 5
         _publish_data(pubs)
         _wait_counts(bag, _expected(ns))
     finally:

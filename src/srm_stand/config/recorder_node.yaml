@@ -24,3 +24,6 @@ recorder:
     # for best-effort topics (or for all with keep_all: false).
     keep_all: true
     qos_depth: 1000
+    # CPU niceness added at start (0-19): the recorder's disk writes yield the CPU to the live
+    # analysis (its verdict latency); the keep-all subscriptions queue what it has not written yet.
+    nice: 5

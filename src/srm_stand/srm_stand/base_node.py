@@ -9,8 +9,11 @@ of ros2/demos do):
   stop flag (while the node is still being built they abort the build, unless the node
   asks otherwise), so the node's shutdown hook can still publish and nothing is cut in
   the middle of a write;
-* a single-threaded executor spun in 0.1 s steps until the flag is set, the node says it
-  is done (:attr:`GraphNode.done`) or the context is shut down;
+* an executor spun in 0.1 s steps until the flag is set, the node says it is done
+  (:attr:`GraphNode.done`) or the context is shut down: rclpy's C++ ``EventsExecutor``
+  (about a quarter of the CPU time per message of the Python ``SingleThreadedExecutor``:
+  the recorder and the analysis take thousands of messages a second), or the Python one
+  with ``SRM_EXECUTOR=single`` (:func:`make_executor`);
 * :meth:`GraphNode.on_shutdown`, ``destroy_node``, ``rclpy.try_shutdown``;
 * before ``rclpy.init``, :func:`srm_stand.network.configure_process` applies the network
   mode (``SRM_NETWORK``: local by default, every DDS socket on loopback) and DDS Security
@@ -56,7 +59,10 @@ from srm_stand.graph_check import hidden
 from srm_stand.network import configure_process
 from srm_stand.topics import PROBE, READY, Topic
 
-__all__ = ['PARAMETER_ERRORS', 'STOP_SIGNALS', 'CountingPublisher', 'GraphNode', 'qos_profile', 'run_node']
+__all__ = [
+    'EXECUTORS', 'PARAMETER_ERRORS', 'STOP_SIGNALS', 'CountingPublisher', 'GraphNode', 'executor_kind',
+    'make_executor', 'qos_profile', 'run_node',
+]
 
 #: Signals that stop a node cleanly (SIGHUP: the terminal or SSH session went away).
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -64,6 +70,42 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 PARAMETER_ERRORS: tuple[type[Exception], ...] = (
     InvalidParameterValueException, InvalidParameterTypeException, ParameterUninitializedException,
     ParameterException)
+
+
+#: Values of ``SRM_EXECUTOR``: the executor :func:`run_node` spins.
+EXECUTORS = ('events', 'single')
+
+
+def executor_kind() -> str:
+    """``SRM_EXECUTOR`` checked (default ``'events'``); ValueError naming it otherwise."""
+    import os
+
+    kind = os.environ.get('SRM_EXECUTOR') or 'events'
+    if kind not in EXECUTORS:
+        raise ValueError(f'SRM_EXECUTOR must be one of {", ".join(EXECUTORS)}, got {kind!r}')
+    return kind
+
+
+def make_executor(kind: str | None = None, *, context: Any = None) -> Any:
+    """The executor named by ``kind`` (default ``SRM_EXECUTOR``, else ``'events'``).
+
+    ``'events'``: ``rclpy.experimental.EventsExecutor`` (C++, driven by the middleware's
+    events, about 21 us of CPU per message against 83 us for the Python executor, measured
+    with 8 raw subscriptions at 5000 messages/s); ``'single'``: ``SingleThreadedExecutor``.
+
+    Raises
+    ------
+    ValueError
+        An unknown name (one line, naming ``SRM_EXECUTOR``).
+    """
+    kind = executor_kind() if kind is None else kind
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    if kind == 'single':
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f'SRM_EXECUTOR must be one of {", ".join(EXECUTORS)}, got {kind!r}')
 
 
 def qos_profile(topic: Topic, *, depth: int | None = None) -> QoSProfile:
@@ -120,10 +162,15 @@ class GraphNode(Node):
         non-zero when a node reports any.
     results : dict
         Short live results for the run statistics (e.g. the flight status).
+
+    Class attribute ``spin_with``: None (the default of :func:`make_executor`) or ``'single'``
+    for a node whose subscription callbacks take the message info (rclpy's EventsExecutor
+    fails on those: ``SystemError: null argument to internal routine``).
     """
 
     #: count the messages each subscription callback takes (the recorder counts its bag)
     count_consumed = True
+    spin_with: str | None = None
 
     def __init__(self, node_name: str, **kwargs: Any) -> None:
         self.consumed: dict[str, int] = {}
@@ -156,6 +203,11 @@ class GraphNode(Node):
     def create_subscription(self, msg_type: Any, topic: str, callback: Callable[[Any], None],
                             qos_profile: Any, **kwargs: Any) -> Any:
         """Create a subscription whose callback counts the messages it takes."""
+        if self.spin_with != 'single' and len(inspect.signature(callback).parameters) >= 2:
+            raise TypeError(
+                f'{type(self).__name__}: the callback of {topic} takes the message info, which '
+                "rclpy's EventsExecutor cannot pass: set spin_with = 'single' on the node class"
+            )
         if not self.count_consumed or hidden(topic):
             return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
         holder: list[Any] = []
@@ -325,7 +377,8 @@ def run_node(factory: Callable[[], GraphNode], *, name: str, ros_args: Sequence[
     try:
         try:  # network mode (local by default) and DDS Security, before any participant exists
             configure_process()
-        except (NetworkError, SecurityError) as exc:
+            kind = executor_kind()
+        except (NetworkError, SecurityError, ValueError) as exc:
             fail(exc)
             return error_code
         try:
@@ -342,7 +395,7 @@ def run_node(factory: Callable[[], GraphNode], *, name: str, ros_args: Sequence[
                 state['building'] = False
                 if state['stop']:
                     node.request_stop()
-                executor = SingleThreadedExecutor()
+                executor = make_executor(node.spin_with or kind)
                 executor.add_node(node)
                 node.on_start()
                 while rclpy.ok() and not node.stop_requested and not node.done.is_set():

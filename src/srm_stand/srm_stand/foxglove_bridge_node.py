@@ -47,6 +47,7 @@ class FoxgloveBridgeNode(GraphNode):
     """Raw subscriptions to the selected topics, forwarded to a Foxglove WebSocket server."""
 
     count_consumed = False  # a viewer: not part of the accounting
+    spin_with = 'single'  # the callbacks take the message info (receive stamps)
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('foxglove_bridge', **kwargs)

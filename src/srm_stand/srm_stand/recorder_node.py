@@ -28,6 +28,7 @@ Also the ``srm record`` command (see :func:`main`).
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import sys
 import time
@@ -89,6 +90,7 @@ class RecorderNode(GraphNode):
     """Subscribe raw to the selected topics and write them into an MCAP bag."""
 
     count_consumed = False  # what it took is what the bag holds
+    spin_with = 'single'  # the callbacks take the message info (receive and source stamps)
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('recorder', **kwargs)
@@ -162,6 +164,11 @@ class RecorderNode(GraphNode):
         p['qos_depth'] = declare('qos_depth', 1000, 'keep-last history depth (best-effort topics, '
                                  'or all topics with keep_all false)',
                                  integer_range=[IntegerRange(from_value=1, to_value=100000, step=0)])
+        p['nice'] = declare('nice', 5, 'CPU niceness added to this process at start (0-19): disk writes '
+                            'yield to the live analysis; the subscriptions queue (keep-all) meanwhile',
+                            integer_range=[IntegerRange(from_value=0, to_value=19, step=0)])
+        if p['nice']:
+            os.nice(int(p['nice']))
         if p['compression'] not in ('none', 'zstd'):
             raise RecorderError(f"parameter compression: must be 'none' or 'zstd', got {p['compression']!r}")
         if not p['topics'] and not p['all_topics']:
