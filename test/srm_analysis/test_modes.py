@@ -117,6 +117,31 @@ def test_mode_tracker_summary_mid_record_does_not_split_the_open_track():
     assert tracks[0]['start'] == pytest.approx(0.0) and tracks[0]['end'] == pytest.approx(0.35)
 
 
+@pytest.mark.parametrize('seed', range(6))
+def test_mode_tracker_batches_equal_frame_by_frame(seed):
+    # random walks and jumps, invalid frames (NaN, weak), ties, random batch cuts: the same
+    # tracks as update() frame by frame
+    rng = np.random.default_rng(seed)
+    n = 3000
+    f = np.where(rng.random(n) < 0.3, rng.uniform(20, 1500, n), 260.0 + np.cumsum(rng.normal(0, 4, n)))
+    f[rng.random(n) < 0.05] = np.nan
+    a = np.round(rng.uniform(0, 10, n))  # many equal amplitudes
+    t = np.arange(n) * 0.05
+    one = ModeTracker(tolerance=10.0, min_amplitude=1.0, max_tracks=8)
+    for args in zip(t, f, a, strict=True):
+        one.update(*map(float, args))
+    batched = ModeTracker(tolerance=10.0, min_amplitude=1.0, max_tracks=8)
+    cuts = np.sort(rng.choice(np.arange(1, n), 60, replace=False))
+    cuts = np.sort(np.concatenate((cuts, cuts[::3] + 1, cuts[::5] + 2)))  # batches of 1 and 2 too
+    for sl in np.split(np.arange(n), cuts):
+        batched.update_batch(t[sl], f[sl], a[sl])
+        if rng.random() < 0.2:
+            batched.update_batch(t[:0], f[:0], a[:0])  # empty batches change nothing
+    want, got = one.tracks(), batched.tracks()
+    assert len(got) == len(want) == 8
+    assert got == want  # exactly: sums in the same order, so blocks do not change a digit
+
+
 def test_dominant_mode_from_the_band_bins_only_equals_the_full_psd():
     from srm_analysis.modes import mode_bins
 

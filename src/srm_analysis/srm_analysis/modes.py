@@ -37,6 +37,7 @@ __all__ = [
 ]
 
 _TINY = np.finfo(np.float64).tiny  # log of an empty bin
+_SCALAR_BATCH = 4  # ModeTracker.update_batch: batches up to this size go frame by frame
 
 
 def predicted_axial_modes(
@@ -328,13 +329,93 @@ class ModeTracker:
             self._current = _Track(t, t, frequency, 1, amplitude, frequency)
         self._last_f = frequency
 
+    def update_batch(self, t: np.ndarray, frequency: np.ndarray, amplitude: np.ndarray) -> None:
+        """Add frames in order: the tracks of :meth:`update` frame by frame, vectorised.
+
+        A valid frame (finite frequency, amplitude at least ``min_amplitude``) extends the
+        track when the frame before it was valid too and within ``tolerance``; each run of
+        extending frames is one track, summed and maximised by ``reduceat``. Of the tracks a
+        batch completes only its ``max_tracks`` strongest can ever be kept, so only those
+        become objects (in noise nearly every frame is a track of its own).
+        """
+        f = np.asarray(frequency, dtype=np.float64)
+        if f.size == 0:
+            return
+        if f.size <= _SCALAR_BATCH:  # the live node's one or two frames: cheaper one by one
+            for row in zip(np.asarray(t).tolist(), f.tolist(), np.asarray(amplitude).tolist(), strict=True):
+                self.update(*row)
+            return
+        tt = np.asarray(t, dtype=np.float64)
+        a = np.asarray(amplitude, dtype=np.float64)
+        valid = np.isfinite(f) & (a >= self.min_amplitude)
+        idx = np.flatnonzero(valid)
+        if idx.size == 0:
+            self._close()
+            return
+        prev_f = np.concatenate(([self._last_f], f[:-1]))
+        prev_ok = np.concatenate(([self._current is not None], valid[:-1]))
+        extends = valid & prev_ok & (np.abs(f - prev_f) <= self.tolerance)
+        fv, av, tv = f[idx], a[idx], tt[idx]
+        pos = np.flatnonzero(~extends[idx])  # runs' first frames, among the valid ones
+        continues = bool(extends[idx[0]])  # the first run extends the open track
+        if continues:
+            pos = np.concatenate(([0], pos))
+        count = np.diff(np.append(pos, idx.size))
+        last = pos + count - 1
+        # frequency sums added left to right, as update() does (reduceat sums pairwise): the
+        # mean frequency of a track does not depend on how the record was cut into blocks
+        f_sum = np.empty(pos.size)
+        fl = fv.tolist()
+        acc = self._current.freq_sum if continues and self._current is not None else 0.0
+        bounds = [*pos.tolist(), idx.size]
+        for r in range(pos.size):
+            a, b = bounds[r], bounds[r + 1]
+            acc = fl[a] if r or not continues else acc + fl[a]
+            for x in fl[a + 1 : b]:
+                acc += x
+            f_sum[r] = acc
+        a_max = np.maximum.reduceat(av, pos)
+        # the first frame of each run's largest amplitude (update keeps the first maximum)
+        run = np.repeat(np.arange(pos.size), count)
+        at_max = np.flatnonzero(av == a_max[run])
+        j_max = at_max[np.concatenate(([True], run[at_max[1:]] != run[at_max[:-1]]))]
+        if continues:
+            cur = self._current
+            assert cur is not None
+            cur.end = float(tv[last[0]])
+            cur.freq_sum = float(f_sum[0])  # already includes the open track's sum
+            cur.count += int(count[0])
+            if a_max[0] > cur.peak_amplitude:
+                cur.peak_amplitude, cur.peak_frequency = float(a_max[0]), float(fv[j_max[0]])
+        first_new = 1 if continues else 0
+        open_last = bool(valid[-1])  # the last run stays open unless an invalid frame follows
+        if pos.size > first_new:
+            self._close()
+            done = np.arange(first_new, pos.size - (1 if open_last else 0))
+            if done.size > self.max_tracks:  # stable: the earlier of equal tracks first
+                done = np.sort(done[np.argsort(-a_max[done], kind='stable')[: self.max_tracks]])
+            self._done.extend(_Track(*row) for row in zip(
+                tv[pos[done]].tolist(), tv[last[done]].tolist(), f_sum[done].tolist(),
+                count[done].tolist(), a_max[done].tolist(), fv[j_max[done]].tolist(), strict=True))
+            self._prune()
+            if open_last:
+                r = pos.size - 1
+                self._current = _Track(float(tv[pos[r]]), float(tv[last[r]]), float(f_sum[r]),
+                                       int(count[r]), float(a_max[r]), float(fv[j_max[r]]))
+        if not open_last:
+            self._close()
+        self._last_f = float(fv[-1])
+
     def _close(self) -> None:
         if self._current is not None:
             self._done.append(self._current)
-            if len(self._done) > 2 * self.max_tracks:
-                self._done.sort(key=lambda tr: -tr.peak_amplitude)
-                del self._done[self.max_tracks :]
+            self._prune()
             self._current = None
+
+    def _prune(self) -> None:
+        if len(self._done) > 2 * self.max_tracks:
+            self._done.sort(key=lambda tr: -tr.peak_amplitude)
+            del self._done[self.max_tracks :]
 
     def tracks(self) -> list[dict[str, float]]:
         """Strongest tracks (start, end s; mean and peak frequency Hz; peak amplitude Pa), by time.

@@ -872,11 +872,7 @@ class _Sensor:
             jd = int(np.argmax(da))
             if np.isfinite(da[jd]) and not da[jd] <= abs(self.max_dc[0]):
                 self.max_dc = (float(dc_rel[jd]), float(dc[jd]), float(t[jd]))
-            track = self.tracker.update  # a few float operations per armed frame
-            for tj, fj, aj in zip(
-                t[armed_a].tolist(), freq[armed_a].tolist(), amp[armed_a].tolist(), strict=True
-            ):
-                track(tj, fj, aj)
+            self.tracker.update_batch(t[armed_a], freq[armed_a], amp[armed_a])
         if self.owner.keep_statuses:
             keep_psd = self.owner.keep_psd
             bin_spacing = self.stft.bin_spacing
