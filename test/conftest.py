@@ -49,8 +49,13 @@ def _reserve_domain() -> int:
     raise RuntimeError(f'no free ROS domain id in 1..100 (locks in {lock_dir})')
 
 
-if 'SRM_TEST_DOMAIN_ID' not in os.environ:
+# Each pytest process (and each pytest-xdist worker: they inherit the controller's environment)
+# reserves a domain of its own, so that parallel workers never hear each other's graphs.
+if 'SRM_TEST_DOMAIN_ID' not in os.environ or (
+    os.environ.get('PYTEST_XDIST_WORKER') and os.environ.get('SRM_TEST_DOMAIN_FROM') == 'conftest'
+):
     os.environ['SRM_TEST_DOMAIN_ID'] = str(_reserve_domain())
+    os.environ['SRM_TEST_DOMAIN_FROM'] = 'conftest'
 os.environ['ROS_DOMAIN_ID'] = os.environ['SRM_TEST_DOMAIN_ID']
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 try:  # the project's local network mode: every DDS socket on 127.0.0.1 (docs/network.md)

@@ -240,7 +240,11 @@ def test_real_talker_bag_at_recorded_timing(name: str, tmp_path: Path, listener:
     _wait_for(lambda: len(listener.messages('/topic')) >= 10, 5, '10 strings')
     assert [m.data for m in listener.messages('/topic')] == [f'Hello, world! {i}' for i in range(10)]
     arrivals = np.array(listener.times('/topic'))
-    np.testing.assert_allclose(np.diff(arrivals), np.diff(log_times), atol=0.02)
+    # 0.5 s apart as recorded; 50 ms: the receipt jitter of a loaded 2-core machine (20.7 ms
+    # seen with the suite on both cores), far below what a replay ignoring the timing would give
+    np.testing.assert_allclose(np.diff(arrivals), np.diff(log_times), atol=0.05)
+    # ... and the schedule does not drift: each arrival on time since the first
+    np.testing.assert_allclose(arrivals - arrivals[0], log_times - log_times[0], atol=0.05)
 
 
 def test_old_bag_with_basic_types(tmp_path: Path, listener: Listener) -> None:
