@@ -334,7 +334,8 @@ class ModeTracker:
 
         A valid frame (finite frequency, amplitude at least ``min_amplitude``) extends the
         track when the frame before it was valid too and within ``tolerance``; each run of
-        extending frames is one track, summed and maximised by ``reduceat``. Of the tracks a
+        extending frames is one track (its peak by ``reduceat``, its frequency sum left to
+        right as :meth:`update` adds it). Of the tracks a
         batch completes only its ``max_tracks`` strongest can ever be kept, so only those
         become objects (in noise nearly every frame is a track of its own).
         """
@@ -369,9 +370,9 @@ class ModeTracker:
         acc = self._current.freq_sum if continues and self._current is not None else 0.0
         bounds = [*pos.tolist(), idx.size]
         for r in range(pos.size):
-            a, b = bounds[r], bounds[r + 1]
-            acc = fl[a] if r or not continues else acc + fl[a]
-            for x in fl[a + 1 : b]:
+            lo, hi = bounds[r], bounds[r + 1]
+            acc = fl[lo] if r or not continues else acc + fl[lo]
+            for x in fl[lo + 1 : hi]:
                 acc += x
             f_sum[r] = acc
         a_max = np.maximum.reduceat(av, pos)
