@@ -164,11 +164,12 @@ class RecorderNode(GraphNode):
         p['qos_depth'] = declare('qos_depth', 1000, 'keep-last history depth (best-effort topics, '
                                  'or all topics with keep_all false)',
                                  integer_range=[IntegerRange(from_value=1, to_value=100000, step=0)])
-        p['nice'] = declare('nice', 5, 'CPU niceness added to this process at start (0-19): disk writes '
-                            'yield to the live analysis; the subscriptions queue (keep-all) meanwhile',
+        p['nice'] = declare('nice', 5, 'CPU niceness added at start to the thread that writes the bag '
+                            '(0-19): disk writes yield to the live analysis; the subscriptions queue '
+                            '(keep-all) meanwhile',
                             integer_range=[IntegerRange(from_value=0, to_value=19, step=0)])
         if p['nice']:
-            os.nice(int(p['nice']))
+            os.nice(int(p['nice']))  # Linux: this (the main, writing) thread and those it starts
         if p['compression'] not in ('none', 'zstd'):
             raise RecorderError(f"parameter compression: must be 'none' or 'zstd', got {p['compression']!r}")
         if not p['topics'] and not p['all_topics']:
