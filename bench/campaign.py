@@ -64,7 +64,7 @@ def _campaign(bags_dir: Path, out: Path, *extra: str) -> dict:
     doc = json.loads((out / 'campaign.json').read_text())
     return {
         'wall': wall,
-        'cpu': _cpu_children() - c0,
+        'cpu': ru.ru_utime + ru.ru_stime - c0,
         'code': code,
         'doc': doc,
         'rss_mb': ru.ru_maxrss / 1024,

@@ -367,7 +367,8 @@ class ModeTracker:
         # mean frequency of a track does not depend on how the record was cut into blocks
         f_sum = np.empty(pos.size)
         fl = fv.tolist()
-        acc = self._current.freq_sum if continues and self._current is not None else 0.0
+        cur = self._current  # the open track (extended by the first run when it continues)
+        acc = cur.freq_sum if continues and cur is not None else 0.0
         bounds = [*pos.tolist(), idx.size]
         for r in range(pos.size):
             lo, hi = bounds[r], bounds[r + 1]
@@ -381,7 +382,6 @@ class ModeTracker:
         at_max = np.flatnonzero(av == a_max[run])
         j_max = at_max[np.concatenate(([True], run[at_max[1:]] != run[at_max[:-1]]))]
         if continues:
-            cur = self._current
             assert cur is not None
             cur.end = float(tv[last[0]])
             cur.freq_sum = float(f_sum[0])  # already includes the open track's sum

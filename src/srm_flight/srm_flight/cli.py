@@ -108,8 +108,6 @@ def damage_json(dmg: ThrustDamage | None) -> dict[str, Any] | None:
             'bridged_impulse_Ns': dmg.bridged_impulse}
 
 
-_report_warnings = report_warnings
-
 
 def result_json(result: FlightResult, *, thrust: str, rocket: str, max_points: int = 2000) -> dict[str, Any]:
     """The JSON document of one flight (contract of ``srm fly --json``)."""
@@ -161,10 +159,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             result, curve = fly_curve(ns.thrust, ns.elevation, ns.rocket, motor=ns.motor,
                                       damaged=[] if ns.skip_damaged else None, skip_hint=True)
         except FlightError as exc:
-            _report_warnings(caught, 'srm fly')
+            report_warnings(caught, 'srm fly')
             print(f'srm fly: {exc}', file=sys.stderr)
             return 1
-    _report_warnings(caught, 'srm fly')
+    report_warnings(caught, 'srm fly')
     dmg = damage_json(curve.damage)
     status = 3 if dmg is not None and not dmg['complete'] else 0
     if ns.json:
@@ -342,10 +340,10 @@ def compare_main(argv: Sequence[str] | None = None) -> int:
                     out=ns.output,
                 )
         except FlightError as exc:
-            _report_warnings(caught, 'srm fly compare')
+            report_warnings(caught, 'srm fly compare')
             print(f'srm fly compare: {exc}', file=sys.stderr)
             return 1
-    _report_warnings(caught, 'srm fly compare')
+    report_warnings(caught, 'srm fly compare')
     with open(ns.output / 'summary.csv', 'w', newline='') as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()

@@ -134,9 +134,6 @@ def _figures(out: Path, el: float, d: Dispersion, s: dict[str, Any], centre: Fli
     return files
 
 
-_report = plotting.report_warnings
-_elevations = plotting.parse_elevations
-
 
 def run_case(
     rocket: Rocket,
@@ -243,7 +240,7 @@ def dispersion_main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('-o', '--output', type=Path, default=None, help='directory for JSON and figures')
     parser.add_argument('--json', action='store_true', help='print the JSON document on stdout')
     ns = parser.parse_args(argv)
-    els = _elevations(ns.elevation, parser)
+    els = plotting.parse_elevations(ns.elevation, parser)
     if not 1 <= ns.n <= MAX_SAMPLES:
         print(f'srm fly dispersion: --n {ns.n} outside [1, {MAX_SAMPLES}]', file=sys.stderr)
         return 1
@@ -303,10 +300,10 @@ def dispersion_main(argv: Sequence[str] | None = None) -> int:
                     if ns.output is not None:
                         print(f'  written: {", ".join(doc["files"])}')
         except FlightError as exc:
-            _report(caught, 'srm fly dispersion')
+            plotting.report_warnings(caught, 'srm fly dispersion')
             print(f'srm fly dispersion: {exc}', file=sys.stderr)
             return 1
-    _report(caught, 'srm fly dispersion')
+    plotting.report_warnings(caught, 'srm fly dispersion')
     if ns.json:
         json.dump(_finite(docs[0] if len(docs) == 1 else {'cases': docs}), sys.stdout)
         sys.stdout.write('\n')
@@ -609,7 +606,7 @@ def sensitivity_main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--docs', type=Path, default=None, help=f'rewrite the {BEGIN} block of this file')
     parser.add_argument('--json', action='store_true')
     ns = parser.parse_args(argv)
-    els = _elevations(ns.elevation, parser)
+    els = plotting.parse_elevations(ns.elevation, parser)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter('always')
         try:
@@ -621,10 +618,10 @@ def sensitivity_main(argv: Sequence[str] | None = None) -> int:
                 sources.append((ns.perturbed, load_thrust(ns.perturbed)))
             mis = _misalignment_rows(rocket, sources, els)
         except FlightError as exc:
-            _report(caught, 'srm fly sensitivity')
+            plotting.report_warnings(caught, 'srm fly sensitivity')
             print(f'srm fly sensitivity: {exc}', file=sys.stderr)
             return 1
-    _report(caught, 'srm fly sensitivity')
+    plotting.report_warnings(caught, 'srm fly sensitivity')
     cmd = 'srm fly sensitivity ' + ' '.join(a for a in (argv if argv is not None else sys.argv[2:]))
     md = _markdown(rocket, ns.thrust, rows, centres, mis, cmd=cmd.strip())
     if ns.docs is not None:

@@ -238,6 +238,17 @@ class _Publishers:
         self._stream_window[topic.name] = depth // 2 if self._window else 0
         return self.node.create_publisher(msg_type, topic.name, qos_profile(topic, depth=depth))
 
+    def _count_unacked(self, pub: Any, n: int, window: int) -> None:
+        """``n`` more messages published on ``pub``: every ``window`` of them (0: never), wait
+        until the subscribers acknowledged them."""
+        if not window:
+            return
+        total = self._unacked.get(pub.topic_name, 0) + n
+        if total >= window:
+            total = 0
+            self._wait_acked(pub)
+        self._unacked[pub.topic_name] = total
+
     def _wait_acked(self, pub: Any) -> None:
         """Block (the consumer thread, hence the TCP sender) until the subscribers took the blocks.
 
@@ -308,12 +319,7 @@ class _Publishers:
             idx, ns = self.timing.setdefault(block.sensor_id, (array.array('q'), array.array('q')))
             idx.append(block.first_index)
             ns.append(t_pub)
-        if self._window:
-            n = self._unacked.get(topic, 0) + 1
-            if n >= self._window:
-                n = 0
-                self._wait_acked(pub)
-            self._unacked[topic] = n
+        self._count_unacked(pub, 1, self._window)
         if block.quantity in ('pressure', 'force'):
             self._derive(block)
 
@@ -342,13 +348,7 @@ class _Publishers:
                 m.wrench.force.x = value
             hs.sec, hs.nanosec = divmod(ns, 1_000_000_000)
             pub.publish(m)
-        window = self._stream_window[pub.topic_name]
-        if window:
-            n = self._unacked.get(pub.topic_name, 0) + len(means)
-            if n >= window:
-                n = 0
-                self._wait_acked(pub)
-            self._unacked[pub.topic_name] = n
+        self._count_unacked(pub, len(means), self._stream_window[pub.topic_name])
 
     def gap(self, gap: Gap) -> None:
         self.node.get_logger().error(gap.text())

@@ -76,11 +76,12 @@ PARAMETER_ERRORS: tuple[type[Exception], ...] = (
 EXECUTORS = ('events', 'single')
 
 
-def executor_kind() -> str:
-    """``SRM_EXECUTOR`` checked (default ``'events'``); ValueError naming it otherwise."""
+def executor_kind(kind: str | None = None) -> str:
+    """``kind`` (default ``SRM_EXECUTOR``, else ``'events'``) checked; ValueError naming
+    ``SRM_EXECUTOR`` when it is not one of :data:`EXECUTORS`."""
     import os
 
-    kind = os.environ.get('SRM_EXECUTOR') or 'events'
+    kind = (os.environ.get('SRM_EXECUTOR') or 'events') if kind is None else kind
     if kind not in EXECUTORS:
         raise ValueError(f'SRM_EXECUTOR must be one of {", ".join(EXECUTORS)}, got {kind!r}')
     return kind
@@ -98,14 +99,11 @@ def make_executor(kind: str | None = None, *, context: Any = None) -> Any:
     ValueError
         An unknown name (one line, naming ``SRM_EXECUTOR``).
     """
-    kind = executor_kind() if kind is None else kind
-    if kind == 'events':
+    if executor_kind(kind) == 'events':
         from rclpy.experimental import EventsExecutor
 
         return EventsExecutor(context=context)
-    if kind == 'single':
-        return SingleThreadedExecutor(context=context)
-    raise ValueError(f'SRM_EXECUTOR must be one of {", ".join(EXECUTORS)}, got {kind!r}')
+    return SingleThreadedExecutor(context=context)
 
 
 def qos_profile(topic: Topic, *, depth: int | None = None) -> QoSProfile:

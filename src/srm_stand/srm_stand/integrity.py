@@ -41,6 +41,7 @@ import re
 import sqlite3
 import struct
 import sys
+import time
 import zlib
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -88,8 +89,8 @@ _REC_HEAD = struct.Struct('<BQ')
 _FOOTER = struct.Struct('<QQI')
 #: a chunk record header as it appears in a file (opcode 6, length < 4 GiB): resync pattern
 _CHUNK_PATTERN = re.compile(rb'\x06....\x00\x00\x00\x00', re.DOTALL)
-_DATA_END_PATTERN = re.compile(rb'\x0f\x04\x00\x00\x00\x00\x00\x00\x00', re.DOTALL)
-_DATA_END_BYTES = b'\x0f\x04' + bytes(7)
+_DATA_END_BYTES = b'\x0f\x04' + bytes(7)  # a DataEnd record header (opcode 0x0f, length 4)
+_DATA_END_PATTERN = re.compile(re.escape(_DATA_END_BYTES))
 _MAX_CHUNK = 1 << 32
 _BATCH_BYTES = 4 << 20   # chunks checked together in one vectorised pass
 #: the end of a reader's damage message; commands without ``--skip-damaged`` remove it
@@ -188,6 +189,11 @@ class _ChunkHead:
     compression: str
     data_off: int
     data_len: int
+
+    @property
+    def key(self) -> tuple[int, int, int, int]:
+        """What identifies the chunk's content (a duplicated copy has the same)."""
+        return (self.start_ns, self.end_ns, self.crc, self.usize)
 
 
 def _chunk_head(buf: Any, pos: int, size: int) -> _ChunkHead:
@@ -844,7 +850,7 @@ def _verify_part(path: Path, *, decode: bool, start: int = 8, stop: int | None =
             end = pos + 9 + length
             if op == OP_CHUNK:
                 res.chunks += 1
-                key = (head.start_ns, head.end_ns, head.crc, head.usize)
+                key = head.key
                 try:
                     records, checked = _load_chunk(view, head)      # uncompressed: no copy
                     if checked and (key in seen_chunks or key in batch_keys):
@@ -1510,8 +1516,6 @@ def _cpu_idle_ticks() -> tuple[int, int]:
 def _idle_cores(sample: float = 0.1) -> int:
     """Cores idle right now (``/proc/stat`` over ``sample`` s; else the 1-minute load
     average): the parts of one big file run on those."""
-    import time
-
     cores = os.cpu_count() or 1
     with contextlib.suppress(OSError, ValueError, IndexError):
         idle0, total0 = _cpu_idle_ticks()
@@ -1704,7 +1708,7 @@ def salvage_file(path: Path, rosbag2_metadata: dict[str, Any], *, backup: bool =
                 cand = m.start()
                 if cand in trusted:              # verified above (CRC, records, index): copied as it is
                     head = _chunk_head(mm, cand, size)
-                    key = (head.start_ns, head.end_ns, head.crc, head.usize)
+                    key = head.key
                     if key not in seen and out.copy_chunk(mm, head, None, size):
                         seen.add(key)
                         cut_at = None
@@ -1721,7 +1725,7 @@ def salvage_file(path: Path, rosbag2_metadata: dict[str, Any], *, backup: bool =
                 except struct.error:
                     pos = cand + 1
                     continue
-                key = (head.start_ns, head.end_ns, head.crc, head.usize)
+                key = head.key
                 if checked and key in seen:      # a duplicated copy of a chunk is kept once
                     pos = head.end
                     continue
