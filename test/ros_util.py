@@ -12,9 +12,27 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-__all__ = ['NodeProcess', 'SrmProcess', 'start_node']
+__all__ = ['NodeProcess', 'SrmProcess', 'pid_alive', 'start_node', 'wait_pids_gone']
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def pid_alive(pid: int) -> bool:
+    """True while process ``pid`` exists and is not a zombie."""
+    try:
+        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state != 'Z'
+
+
+def wait_pids_gone(pids: Sequence[int] | object, timeout: float) -> list[int]:
+    """Wait until none of ``pids`` is alive (at most ``timeout`` s); returns those still alive."""
+    pids = list(pids)  # type: ignore[call-overload]
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end and any(pid_alive(p) for p in pids):
+        time.sleep(0.05)
+    return [p for p in pids if pid_alive(p)]
 
 
 class NodeProcess:
@@ -108,10 +126,15 @@ class SrmProcess:
         return rc
 
     def kill(self) -> None:
-        """SIGKILL, if still running."""
+        """SIGKILL, if still running; then wait (at most 20 s) until the nodes it started are gone.
+
+        The nodes die with the launcher (PR_SET_PDEATHSIG) but take a moment to shut down; a
+        test that failed must not leave them in the ROS domain of the next test.
+        """
         if self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait()
+            wait_pids_gone(self.pids().values(), 20.0)
 
     def pids(self) -> dict[str, int]:
         """Module -> pid of every node the launcher said it started."""

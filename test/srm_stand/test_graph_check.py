@@ -7,10 +7,12 @@ import json
 import pytest
 
 from srm_stand.graph_check import (
+    GRAPH_ID_ENV,
     account,
     barrier_missing,
     check_remaps,
     format_table,
+    graph_id,
     hidden,
     parse_remaps_args,
     parse_report,
@@ -102,9 +104,17 @@ def test_barrier_waits_for_a_topic_a_node_will_subscribe_to() -> None:
 
 def test_parse_report() -> None:
     r = parse_report(json.dumps({'node': 'flight', 'pubs': {'/flight/state': 1}}))
-    assert r == {'node': 'flight', 'pubs': {'/flight/state': 1}, 'subs': {}}
+    assert r == {'node': 'flight', 'graph': '', 'pubs': {'/flight/state': 1}, 'subs': {}}
+    assert parse_report(json.dumps({'node': 'flight', 'graph': 'a1'}))['graph'] == 'a1'
     with pytest.raises(ValueError, match='readiness report without a node name'):
         parse_report('{"pubs": {}}')
+
+
+def test_graph_id_comes_from_the_launchers_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(GRAPH_ID_ENV, raising=False)
+    assert graph_id() == ''
+    monkeypatch.setenv(GRAPH_ID_ENV, '5f3a9c')
+    assert graph_id() == '5f3a9c'
 
 
 def test_hidden_topics() -> None:

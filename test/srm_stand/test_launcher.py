@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ros_util import SrmProcess
+from ros_util import SrmProcess, pid_alive, wait_pids_gone
 
 from srm_stand import bag_io
 from srm_stand.launcher import _split
@@ -206,19 +206,6 @@ def _node_pids(lines: list[str]) -> list[int]:
     return [int(m.group(1)) for ln in lines if (m := re.search(r'\] started \S+ \(pid (\d+)\)', ln))]
 
 
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
-    except (OSError, IndexError):
-        return False
-    return state != 'Z'
-
-
-def _wait_gone(pids: list[int], timeout: float) -> list[int]:
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end and any(_alive(p) for p in pids):
-        time.sleep(0.1)
-    return [p for p in pids if _alive(p)]
 
 
 def _flight_summaries(path: Path) -> list:
@@ -312,7 +299,7 @@ def test_sighup_stops_the_graph_recorder_last_and_reports_the_cut_flight(tmp_pat
     assert 'SIGHUP: stopping the nodes (recorder last)' in run.text
     assert 'flight INCOMPLETE (the graph stopped' in run.text
     assert 'Traceback' not in run.text
-    assert _wait_gone(_node_pids(run.lines), 5) == []
+    assert wait_pids_gone(_node_pids(run.lines), 5) == []
     (summary,) = _flight_summaries(record)  # the MCAP was closed: readable, with the cut flight in it
     assert summary.status == 1 and 'the graph stopped' in summary.status_reason
     assert json.loads((record / 'run_stats.json').read_text())['ok'] is False
@@ -323,17 +310,23 @@ def test_sigkill_of_the_launcher_leaves_no_orphan(tmp_path: Path) -> None:
     try:
         run.wait_line('start-up barrier passed', 90)
         pids = _node_pids(run.lines)
-        assert len(pids) == 4 and all(_alive(p) for p in pids)
+        assert len(pids) == 4 and all(pid_alive(p) for p in pids)
         os.kill(run.proc.pid, signal.SIGKILL)
         run.proc.wait()
-        assert _wait_gone(pids, 15) == [], 'nodes outlived the launcher'
+        assert wait_pids_gone(pids, 15) == [], 'nodes outlived the launcher'
     finally:
         run.kill()
 
 
 def _catches_sigint(pid: int) -> bool:
-    """True once the process has a handler of its own for SIGINT (/proc/PID/status SigCgt)."""
+    """True once the launcher has a handler of its own for SIGINT (/proc/PID/status SigCgt).
+
+    Only once ``sh -c`` has exec'd Python: dash itself catches SIGINT until it runs the
+    ``trap``, and a SIGINT sent then is swallowed by the shell, never reaching the launcher.
+    """
     try:
+        if b'srm_stand.cli' not in Path(f'/proc/{pid}/cmdline').read_bytes():
+            return False
         for line in Path(f'/proc/{pid}/status').read_text().splitlines():
             if line.startswith('SigCgt:'):
                 return bool(int(line.split()[1], 16) & (1 << (signal.SIGINT - 1)))
@@ -356,6 +349,7 @@ def test_signal_during_startup_is_honoured_without_traceback(tmp_path: Path, whe
         t_end = time.monotonic() + 30
         while time.monotonic() < t_end and not _catches_sigint(proc.pid):
             time.sleep(0.002)
+        assert _catches_sigint(proc.pid), 'the launcher never installed its SIGINT handler'
         if when == 'nodes importing':
             while time.monotonic() < t_end and not any('started srm_stand.replay_node' in ln for ln in lines):
                 time.sleep(0.01)
@@ -366,11 +360,43 @@ def test_signal_during_startup_is_honoured_without_traceback(tmp_path: Path, whe
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+            wait_pids_gone(_node_pids(list(lines)), 20)  # not left in the next test's domain
     out = ''.join(lines)
     assert 'Traceback' not in out and 'KeyboardInterrupt' not in out
     assert 'Ctrl-C: stopping the nodes' in out or 'interrupted before any node started' in out, out
     assert proc.returncode in (0, 1, 130), out
-    assert _wait_gone(_node_pids(out.splitlines()), 5) == []
+    assert wait_pids_gone(_node_pids(out.splitlines()), 5) == []
+
+
+def test_a_node_of_another_graph_in_the_domain_is_named_not_waited_for(tmp_path: Path) -> None:
+    # what a graph still shutting down (or a second srm run) leaves in the domain: the latched
+    # readiness report of its flight node, whose /flight/path the recorder here would wait for
+    import rclpy
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    rclpy.init()
+    node = rclpy.create_node('other_graph')
+    try:
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        pub = node.create_publisher(String, '/_srm/ready', qos)
+        pub.publish(String(data=json.dumps({'node': 'flight', 'graph': 'another', 'heard': [],
+                                            'pubs': {'/flight/path': 0}, 'subs': {}})))
+        source = _make_bag(tmp_path / 'source', seconds=0.5)
+        run = Launcher('run', '--bag', str(source), '--record', str(tmp_path / 'rec'), '--no-analysis',
+                       '--no-flight', '--rate', '0', '--stop-when-done')
+        try:
+            assert run.wait(timeout=90) == 0, run.text
+        finally:
+            run.kill()
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    domain = os.environ.get('ROS_DOMAIN_ID', '0')
+    assert (f'node flight of another srm graph is in ROS domain {domain} (not waited for); the two graphs '
+            'share every topic: give each its own ROS_DOMAIN_ID') in run.text
+    assert 'start-up barrier passed' in run.text
 
 
 @pytest.mark.skipif(not (EXTERNAL / 'talker_mcap').is_dir(), reason='../shared/external/rosbag2 not present')

@@ -52,7 +52,7 @@ from srm_stand.daq.acquisition import Acquisition
 from srm_stand.daq.session import Gap, Notice, RecordStart, block_topic
 from srm_stand.daq.trigger import FiringResult, TriggeredRecorder, parse_trigger
 from srm_stand.errors import SrmStandError
-from srm_stand.graph_check import barrier_missing, parse_report
+from srm_stand.graph_check import barrier_missing
 from srm_stand.replay import Decimator
 from srm_stand.replay_node import stamp
 
@@ -454,11 +454,9 @@ class AcquireNode(GraphNode):
         return [v for v in value if v] if isinstance(PARAMETERS[name][0], list) else value
 
     def _on_ready(self, msg: Any) -> None:
-        try:
-            report = parse_report(msg.data)
-        except ValueError:
-            return
-        self._reports[report['node']] = report
+        report = self.own_graph_report(msg.data)
+        if report is not None:
+            self._reports[report['node']] = report
 
     def _wait_for_graph(self) -> bool:
         """The replay's start-up barrier (srm_stand.graph_check); True to start, False if stopped."""

@@ -30,6 +30,7 @@ from __future__ import annotations
 import inspect
 import itertools
 import json
+import os
 import signal
 import sys
 import threading
@@ -55,7 +56,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
 from srm_stand.errors import NetworkError, SecurityError
-from srm_stand.graph_check import hidden
+from srm_stand.graph_check import graph_id, hidden, parse_report
 from srm_stand.network import configure_process
 from srm_stand.topics import PROBE, READY, Topic
 
@@ -79,8 +80,6 @@ EXECUTORS = ('events', 'single')
 def executor_kind(kind: str | None = None) -> str:
     """``kind`` (default ``SRM_EXECUTOR``, else ``'events'``) checked; ValueError naming
     ``SRM_EXECUTOR`` when it is not one of :data:`EXECUTORS`."""
-    import os
-
     kind = (os.environ.get('SRM_EXECUTOR') or 'events') if kind is None else kind
     if kind not in EXECUTORS:
         raise ValueError(f'SRM_EXECUTOR must be one of {", ".join(EXECUTORS)}, got {kind!r}')
@@ -178,6 +177,7 @@ class GraphNode(Node):
         self._extra_endpoints: list[Any] = []
         #: nodes whose data-path probe this node received (start-up barrier)
         self._heard: set[str] = set()
+        self._foreign_nodes: set[str] = set()
         self._probe_pub: Any = None
         super().__init__(node_name, **kwargs)
         self.done = threading.Event()
@@ -257,8 +257,28 @@ class GraphNode(Node):
                 pubs[name] = min(pubs.get(name, 1 << 30), ep.get_subscription_count())
             else:
                 subs[name] = min(subs.get(name, 1 << 30), ep.get_publisher_count())
-        return {'node': self.get_name(), 'pubs': pubs, 'subs': subs, 'heard': sorted(self._heard),
-                'done': self.graph_done}
+        return {'node': self.get_name(), 'graph': graph_id(), 'pubs': pubs, 'subs': subs,
+                'heard': sorted(self._heard), 'done': self.graph_done}
+
+    def own_graph_report(self, text: str) -> dict[str, Any] | None:
+        """A readiness report of a node of this graph, parsed; None if malformed or another graph's.
+
+        A node of another graph in this ROS domain is named in a warning, once: the two graphs
+        share (and record) each other's topics.
+        """
+        try:
+            report = parse_report(text)
+        except ValueError:
+            return None
+        if report['graph'] == graph_id():
+            return report
+        if report['node'] not in self._foreign_nodes:
+            self._foreign_nodes.add(report['node'])
+            self.get_logger().warn(
+                f"node {report['node']} of another srm graph is in ROS domain "
+                f"{os.environ.get('ROS_DOMAIN_ID', '0')} (not waited for); the two graphs share every "
+                'topic: give each its own ROS_DOMAIN_ID')
+        return None
 
     def send_probe(self) -> None:
         """Publish one data-path probe (this node's name on ``/_srm/probe``; the start-up barrier)."""

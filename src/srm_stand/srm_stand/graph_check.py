@@ -13,6 +13,10 @@ data-path probes (``/_srm/probe``; the report's ``heard`` list). Matched counts 
 discovery, which in the lab mode travels through the discovery server; the probe proves that
 a message of the replay's participant really reached the subscriber's (with ``--tls`` the
 TCP + TLS connection between the two hosts is set up only after discovery matched them).
+Each report carries its graph's id (``SRM_GRAPH_ID``, set by the launcher for every node
+it starts, :func:`graph_id`): the barrier counts only the reports of its own graph, so a node
+of another graph in the same ROS domain (a second ``srm run``, or one still shutting down) is
+named in a warning instead of being waited for.
 A node that is still going to subscribe (the recorder's named topics, subscribed when their
 publisher is discovered) reports those topics with 0 matched publishers.
 
@@ -24,12 +28,13 @@ counts into one table (:func:`account`), and every difference is a problem that 
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ['Row', 'account', 'barrier_missing', 'check_remaps', 'format_table', 'hidden', 'parse_remaps_args',
-           'parse_report']
+__all__ = ['GRAPH_ID_ENV', 'Row', 'account', 'barrier_missing', 'check_remaps', 'format_table', 'graph_id',
+           'hidden', 'parse_remaps_args', 'parse_report']
 
 #: rclpy's own topics: not part of the graph's accounting
 INTERNAL_TOPICS = ('/rosout', '/parameter_events')
@@ -40,11 +45,21 @@ def hidden(topic: str) -> bool:
     return topic in INTERNAL_TOPICS or any(part.startswith('_') for part in topic.split('/'))
 
 
+#: environment variable holding the id of the graph a node belongs to ('' = started alone)
+GRAPH_ID_ENV = 'SRM_GRAPH_ID'
+
+
+def graph_id() -> str:
+    """Id of this process's graph (``$SRM_GRAPH_ID``, set by the launcher), '' for a node started alone."""
+    return os.environ.get(GRAPH_ID_ENV, '')
+
+
 def parse_report(text: str) -> dict[str, Any]:
-    """A readiness report (JSON ``{"node", "pubs", "subs"}``); ValueError if malformed."""
+    """A readiness report (JSON ``{"node", "graph", "pubs", "subs"}``); ValueError if malformed."""
     data = json.loads(text)
     if not isinstance(data, dict) or not isinstance(data.get('node'), str):
         raise ValueError('readiness report without a node name')
+    data.setdefault('graph', '')
     data.setdefault('pubs', {})
     data.setdefault('subs', {})
     return data

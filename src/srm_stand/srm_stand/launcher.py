@@ -17,6 +17,7 @@ import importlib.util
 import json
 import math
 import os
+import secrets
 import shutil
 import signal
 import subprocess
@@ -94,6 +95,9 @@ class Graph:
         self._out = out or sys.stdout
         self.expected_exit: set[str] = set()
         self.width = max((len(s.name) for s in self.specs), default=6)
+        #: this graph's id in every node's readiness report (``SRM_GRAPH_ID``): the start-up
+        #: barrier ignores the nodes of another graph in the same ROS domain
+        self.graph_id = secrets.token_hex(6)
 
     def say(self, text: str, name: str = 'srm') -> None:
         """Print one prefixed line."""
@@ -112,7 +116,7 @@ class Graph:
             cmd = [sys.executable, '-u', '-m', 'srm_stand.node_boot', spec.module, '--ros-args',
                    *spec.ros_args, *self.forwarded, *spec.final_args]
             env = dict(os.environ, **self.env, **spec.env, PYTHONUNBUFFERED='1', RCUTILS_COLORIZED_OUTPUT='0',
-                       SRM_LAUNCHER_PID=str(os.getpid()))
+                       SRM_LAUNCHER_PID=str(os.getpid()), SRM_GRAPH_ID=self.graph_id)
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
                                     start_new_session=True)  # Ctrl-C reaches the launcher only
             self.procs[spec.name] = proc

@@ -46,7 +46,7 @@ from srm_stand import topics
 from srm_stand.bag_io import message_class
 from srm_stand.base_node import GraphNode, qos_profile, run_node
 from srm_stand.errors import ReplayError, SrmStandError
-from srm_stand.graph_check import barrier_missing, parse_report
+from srm_stand.graph_check import barrier_missing
 from srm_stand.replay import (
     BLOCK_TOPICS,
     LATCHED_TOPICS,
@@ -325,11 +325,9 @@ class ReplayNode(GraphNode):
                                   '(check the remaps): they would merge')
 
     def _on_ready(self, msg: Any) -> None:
-        try:
-            report = parse_report(msg.data)
-        except ValueError:
-            return
-        self._reports[report['node']] = report
+        report = self.own_graph_report(msg.data)
+        if report is not None:
+            self._reports[report['node']] = report
 
     def _barrier_missing(self) -> list[str]:
         reports = dict(self._reports)
