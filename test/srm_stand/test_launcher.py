@@ -394,8 +394,9 @@ def test_a_node_of_another_graph_in_the_domain_is_named_not_waited_for(tmp_path:
         node.destroy_node()
         rclpy.try_shutdown()
     domain = os.environ.get('ROS_DOMAIN_ID', '0')
-    assert (f'node flight of another srm graph is in ROS domain {domain} (not waited for); the two graphs '
-            'share every topic: give each its own ROS_DOMAIN_ID') in run.text
+    assert (f'node flight of another launcher is in ROS domain {domain}: not waited for (not in '
+            'graph_wait_nodes); two graphs in one domain share every topic: name it in graph_wait_nodes if '
+            'it is part of this one, else give each graph its own ROS_DOMAIN_ID') in run.text
     assert 'start-up barrier passed' in run.text
 
 

@@ -165,8 +165,19 @@ def test_shipped_bag_channels_and_duration(shipped_bags, name):
     assert size < 10e6
     # the shipped bag is what the current scenario, motor and propellant files generate
     fresh = generate(name)
-    assert np.array_equal(fresh.channels[0].samples, p.samples), f'{name} stale: ./srm generate --all --force'
-    assert np.array_equal(fresh.channels[1].samples, F.samples), f'{name} stale: ./srm generate --all --force'
+    for got, shipped in ((fresh.channels[0].samples, p.samples), (fresh.channels[1].samples, F.samples)):
+        _assert_same_adc_codes(got, shipped, f'{name} stale: ./srm generate --all --force')
+
+
+def _assert_same_adc_codes(got: np.ndarray, shipped: np.ndarray, message: str) -> None:
+    """The same ADC codes, but for the rare sample whose pre-quantisation value lies within
+    rounding of a code boundary: another CPU's vectorised libm (AVX-512 vs AVX2) may round it
+    to the neighbouring code. A model or data-file change moves most samples, by many codes."""
+    assert got.shape == shipped.shape, message
+    lsb = float(np.diff(np.unique(shipped)).min())  # one ADC code
+    off = np.abs(got - shipped)
+    assert off.max() <= 1.001 * lsb, f'{message} (off by up to {off.max() / lsb:.1f} codes)'
+    assert np.count_nonzero(off) <= 0.005 * off.size, f'{message} ({np.count_nonzero(off)} samples differ)'
 
 
 def test_nominal_is_stable(shipped_bags):

@@ -454,7 +454,7 @@ class AcquireNode(GraphNode):
         return [v for v in value if v] if isinstance(PARAMETERS[name][0], list) else value
 
     def _on_ready(self, msg: Any) -> None:
-        report = self.own_graph_report(msg.data)
+        report = self.own_graph_report(msg.data, self.params['graph_wait_nodes'])
         if report is not None:
             self._reports[report['node']] = report
 

@@ -178,6 +178,7 @@ class GraphNode(Node):
         #: nodes whose data-path probe this node received (start-up barrier)
         self._heard: set[str] = set()
         self._foreign_nodes: set[str] = set()
+        self._own_nodes: set[str] = set()
         self._probe_pub: Any = None
         super().__init__(node_name, **kwargs)
         self.done = threading.Event()
@@ -260,24 +261,30 @@ class GraphNode(Node):
         return {'node': self.get_name(), 'graph': graph_id(), 'pubs': pubs, 'subs': subs,
                 'heard': sorted(self._heard), 'done': self.graph_done}
 
-    def own_graph_report(self, text: str) -> dict[str, Any] | None:
-        """A readiness report of a node of this graph, parsed; None if malformed or another graph's.
+    def own_graph_report(self, text: str, named: Sequence[str] = ()) -> dict[str, Any] | None:
+        """A readiness report of this graph, parsed; None if malformed or another graph's.
 
-        A node of another graph in this ROS domain is named in a warning, once: the two graphs
-        share (and record) each other's topics.
+        A report is this graph's when it carries this process's graph id (the same launcher)
+        or comes from a node in ``named`` (``graph_wait_nodes``: e.g. the control room's nodes,
+        started by another launcher in the lab-network mode). Any other node is named in a
+        warning, once: two graphs in one ROS domain share (and record) each other's topics.
         """
         try:
             report = parse_report(text)
         except ValueError:
             return None
         if report['graph'] == graph_id():
+            self._own_nodes.add(report['node'])
             return report
+        if report['node'] in named and report['node'] not in self._own_nodes:
+            return report  # (a node of the same name from this launcher takes precedence)
         if report['node'] not in self._foreign_nodes:
             self._foreign_nodes.add(report['node'])
             self.get_logger().warn(
-                f"node {report['node']} of another srm graph is in ROS domain "
-                f"{os.environ.get('ROS_DOMAIN_ID', '0')} (not waited for); the two graphs share every "
-                'topic: give each its own ROS_DOMAIN_ID')
+                f"node {report['node']} of another launcher is in ROS domain "
+                f"{os.environ.get('ROS_DOMAIN_ID', '0')}: not waited for (not in graph_wait_nodes); two "
+                'graphs in one domain share every topic: name it in graph_wait_nodes if it is part of '
+                'this one, else give each graph its own ROS_DOMAIN_ID')
         return None
 
     def send_probe(self) -> None:

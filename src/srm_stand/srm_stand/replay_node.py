@@ -325,7 +325,7 @@ class ReplayNode(GraphNode):
                                   '(check the remaps): they would merge')
 
     def _on_ready(self, msg: Any) -> None:
-        report = self.own_graph_report(msg.data)
+        report = self.own_graph_report(msg.data, self._list_param('graph_wait_nodes'))
         if report is not None:
             self._reports[report['node']] = report
 
