@@ -18,12 +18,18 @@ class ListSink:
         self.blocks: list[Any] = []
         self.gaps: list[Any] = []
         self.notices: list[Any] = []
+        #: ('block', sensor_id) per block and ('end_batch',) per end of a received frame, in order
+        self.calls: list[tuple[str, ...]] = []
 
     def record_start(self, rs: Any) -> None:
         self.records.append(rs)
 
     def block(self, block: Any) -> None:
         self.blocks.append(block)
+        self.calls.append(('block', block.sensor_id))
+
+    def end_batch(self) -> None:
+        self.calls.append(('end_batch',))
 
     def gap(self, gap: Any) -> None:
         self.gaps.append(gap)

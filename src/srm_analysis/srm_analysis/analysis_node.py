@@ -345,17 +345,17 @@ class AnalysisNode(GraphNode):
             batch = self._take_queued()
             if not batch:
                 break
-        self._publish_products()
+        self._publish_products(preempt=True)
         # the level was flagged with the statuses above; the events closed by these blocks are
         # refined (edges, rates: srm_analysis.envelope) and published now
         self._publish_events(self.analyzer.refine_pending())
         if self._expected_blocks is not None:
             self._check_finished()
 
-    def _take_queued(self) -> list[SampleBlock]:
-        """The blocks already waiting in our subscription queue (no executor round trip)."""
+    def _take_queued(self, limit: int = _DRAIN_MAX) -> list[SampleBlock]:
+        """Up to ``limit`` blocks already waiting in our subscription queue (no executor round trip)."""
         sub, out = self._block_sub, []
-        for _ in range(_DRAIN_MAX):
+        for _ in range(limit):
             with sub.handle:
                 taken = sub.handle.take_message(sub.msg_type, False)
             if taken is None:
@@ -508,11 +508,23 @@ class AnalysisNode(GraphNode):
         if prev is None or prev.level != st.level or (prev.flags ^ st.flags) & 0b111:
             self._publish_diagnostics()
 
-    def _publish_products(self) -> None:
+    def _publish_products(self, *, preempt: bool = False) -> None:
         """Mean pressure, spectrum and response of the statuses published so far: after the
-        verdicts of every block taken, so that no sensor's verdict waits for them."""
-        products, self._products = self._products, []
-        for st, m in products:
+        verdicts of every block taken, so that no sensor's verdict waits for them.
+
+        ``preempt``: a block that arrives meanwhile (the other channels of a DAQ burst) is
+        analysed, and its verdict published, before the next product (at most ``_DRAIN_MAX``
+        blocks per call, so that the products of a continuous stream still go out).
+        """
+        taken = 0
+        while self._products:
+            if preempt and taken < _DRAIN_MAX:
+                late = self._take_queued(1)
+                if late:
+                    taken += 1
+                    self._accept(late[0])
+                    continue
+            st, m = self._products.pop(0)
             fp = FluidPressure()
             fp.header.stamp = m.header.stamp
             fp.header.frame_id = st.sensor_id

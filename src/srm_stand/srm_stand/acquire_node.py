@@ -223,6 +223,7 @@ class _Publishers:
             DiagnosticArray, topics.DIAGNOSTICS.name, qos_profile(topics.DIAGNOSTICS)
         )
         self._decim: dict[str, tuple[str, Decimator]] = {}
+        self._derive_queue: list[Block] = []  # blocks whose decimated streams are due (end_batch)
         self._fluid, self._wrench = FluidPressure(), WrenchStamped()
         self.published = 0
         self.timing: dict[str, tuple[array.array, array.array]] | None = {} if p['timing_file'] else None
@@ -274,6 +275,7 @@ class _Publishers:
 
     # -- Sink ------------------------------------------------------------------------------
     def record_start(self, rs: RecordStart) -> None:
+        self.end_batch()  # the previous record's
         f = rs.firing
         m = FiringInfo(
             motor=f.motor,
@@ -321,6 +323,14 @@ class _Publishers:
             ns.append(t_pub)
         self._count_unacked(pub, 1, self._window)
         if block.quantity in ('pressure', 'force'):
+            # after the blocks of every channel of this frame (end_batch): the decimated
+            # stream's messages (50 per 50 ms block at 1 kHz) would delay the other channels' blocks
+            self._derive_queue.append(block)
+
+    def end_batch(self) -> None:
+        """Publish the decimated streams of the blocks given since the last call."""
+        queued, self._derive_queue = self._derive_queue, []
+        for block in queued:
             self._derive(block)
 
     def _derive(self, block: Block) -> None:

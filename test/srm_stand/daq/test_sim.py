@@ -105,3 +105,27 @@ def test_reconnect_injection_gives_an_exact_reconnect_gap() -> None:
     gaps = [(g.sensor_id, g.index, g.missing, g.reason, g.frames) for g in sink.gaps]
     assert gaps == [('p_head', 4000, 400, 'reconnect', 2), ('thrust', 4000, 400, 'reconnect', 2)]
     assert acq.stats()['sessions'] == 1 and acq.stats()['records'] == 1
+
+
+def test_the_blocks_of_every_channel_of_a_frame_come_before_its_end_batch() -> None:
+    # the acquisition node publishes the decimated streams at end_batch: after the blocks of
+    # every channel completed by one DAQ frame, so that they do not delay the other channels
+    from srm_stand.daq.sender import ChannelSpec, DaqSender
+
+    sink = ListSink()
+    acq = Acquisition('tcp://127.0.0.1:0', sink, block_duration=0.01)
+    acq.start()
+    try:
+        chans = [ChannelSpec(f'p_{k}', 'pressure', 'Pa', 10_000.0, dtype='float32') for k in range(3)]
+        tx = DaqSender(acq.url, chans)
+        for _ in range(5):  # 10 ms frames: each completes one 10 ms block per channel
+            tx.send(np.full((100, 3), 5e6, dtype=np.float32))
+        tx.close()
+        wait_for(lambda: len(sink.blocks) == 15 and acq.wait_idle(0.1), what='15 blocks')
+    finally:
+        acq.stop()
+    calls = sink.calls[sink.calls.index(('block', 'p_0')):]
+    # an end_batch after HELLO or BYE (no block) is left out
+    frames = [c for i, c in enumerate(calls) if c[0] == 'block' or calls[i - 1][0] == 'block']
+    per_frame = [('block', 'p_0'), ('block', 'p_1'), ('block', 'p_2'), ('end_batch',)]
+    assert frames[: 5 * 4] == per_frame * 5, sink.calls

@@ -42,6 +42,10 @@ class Sink(Protocol):
 
     def notice(self, notice: Notice) -> None: ...
 
+    def end_batch(self) -> None:
+        """The events of one received frame have all been given (optional: work deferred to
+        here, e.g. the decimated streams, does not delay the blocks of the other channels)."""
+
 
 def open_source(
     source: str,
@@ -232,6 +236,9 @@ class Acquisition:
                 self.notices.append(ev)
                 del self.notices[:-100]
                 sink.notice(ev)
+        end_batch = getattr(sink, 'end_batch', None)
+        if end_batch is not None:
+            end_batch()
 
     def wait_idle(self, timeout: float = 10.0) -> bool:
         """Wait until the queue is drained (tests)."""
