@@ -9,7 +9,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 __all__ = ['NodeProcess', 'SrmProcess', 'pid_alive', 'start_node', 'wait_pids_gone']
@@ -26,9 +26,9 @@ def pid_alive(pid: int) -> bool:
     return state != 'Z'
 
 
-def wait_pids_gone(pids: Sequence[int] | object, timeout: float) -> list[int]:
+def wait_pids_gone(pids: Iterable[int], timeout: float) -> list[int]:
     """Wait until none of ``pids`` is alive (at most ``timeout`` s); returns those still alive."""
-    pids = list(pids)  # type: ignore[call-overload]
+    pids = list(pids)
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end and any(pid_alive(p) for p in pids):
         time.sleep(0.05)

@@ -206,8 +206,6 @@ def _node_pids(lines: list[str]) -> list[int]:
     return [int(m.group(1)) for ln in lines if (m := re.search(r'\] started \S+ \(pid (\d+)\)', ln))]
 
 
-
-
 def _flight_summaries(path: Path) -> list:
     ts = bag_io.typestore()
     reader = bag_io.open_reader(path)

@@ -20,6 +20,7 @@ import array
 import math
 import sys
 import time
+from collections import deque
 from dataclasses import fields
 from typing import Any
 
@@ -204,7 +205,7 @@ class AnalysisNode(GraphNode):
         self.events_published = 0
         self._pending: dict[str, _Pending] = {}  # sensor -> samples waiting to complete a frame
         self._rates: dict[str, float] = {}  # sensor -> sample rate of its last block
-        self._products: list[tuple[Status, InstabilityStatus]] = []  # published after the verdicts
+        self._products: deque[tuple[Status, InstabilityStatus]] = deque()  # published after the verdicts
         self.create_timer(1.0, self._on_timer)
         self.get_logger().info(
             f'analysis: window {self.config.window_seconds:g} s hop {self.config.hop_duration:g} s '
@@ -524,7 +525,7 @@ class AnalysisNode(GraphNode):
                     taken += 1
                     self._accept(late[0])
                     continue
-            st, m = self._products.pop(0)
+            st, m = self._products.popleft()
             fp = FluidPressure()
             fp.header.stamp = m.header.stamp
             fp.header.frame_id = st.sensor_id

@@ -14,9 +14,10 @@ discovery, which in the lab mode travels through the discovery server; the probe
 a message of the replay's participant really reached the subscriber's (with ``--tls`` the
 TCP + TLS connection between the two hosts is set up only after discovery matched them).
 Each report carries its graph's id (``SRM_GRAPH_ID``, set by the launcher for every node
-it starts, :func:`graph_id`): the barrier counts only the reports of its own graph, so a node
-of another graph in the same ROS domain (a second ``srm run``, or one still shutting down) is
-named in a warning instead of being waited for.
+it starts, :func:`graph_id`): the barrier counts the reports of its own launcher's nodes and
+of the nodes named in ``graph_wait_nodes`` (another launcher's, in the lab-network mode), so any
+other node in the same ROS domain (a second ``srm run``, or a graph still shutting down) is
+named in a warning instead of being waited for (``GraphNode.own_graph_report``).
 A node that is still going to subscribe (the recorder's named topics, subscribed when their
 publisher is discovered) reports those topics with 0 matched publishers.
 
