@@ -394,7 +394,8 @@ def graph_run(
     timing = dict(np.load(timing_file))
     lat = _latency(probe.rows if probe else [], timing, sent['t0_ns'], fs, round(block * fs))
     if probe:  # the raw receipts, for a look at the latency against time
-        np.save(out / 'statuses.npy', np.array([r[1:] for r in probe.rows], dtype=np.int64))
+        np.savez(out / 'statuses.npz', sensor=np.array([r[0] for r in probe.rows]),
+                 receipt=np.array([r[1:] for r in probe.rows], dtype=np.int64).reshape(-1, 3))
     # the acquisition node's own share: last sample of a block due at the sender -> block published
     own = (
         np.concatenate(

@@ -169,6 +169,50 @@ def test_zstd_chunks(tmp_path):
     _check_messages(read_mcap_files(bag)[0], 200)
 
 
+def test_chunk_indexes_are_kept_as_bytes_and_the_summary_is_whole(tmp_path):
+    """A long recording's memory stays flat: the writer keeps each chunk index as its record's
+    bytes (was a 1.3 kB object per chunk), and the summary still indexes every chunk."""
+    import tracemalloc
+
+    from srm_stand.integrity import verify_bag
+
+    bag = tmp_path / 'c'
+    rec = BagRecorder(bag, chunk_size=4096, flush_interval=60.0)
+    sb = rec.add_topic('/stand/pressure/block', SB)
+    fp = rec.add_topic('/stand/pressure', FP)
+    data, small = _block(0), _pressure(0)
+    t0 = 1_700_000_000_000_000_000
+    for i in range(200):  # warm-up: the writer's own first allocations
+        rec.write(sb, t0 + i, data)
+    tracemalloc.start()
+    before = tracemalloc.get_traced_memory()[0]
+    n = 3000
+    for i in range(200, 200 + n):
+        rec.write(sb, t0 + 10 * i, data)
+        rec.write(fp, t0 + 10 * i + 1, small)
+    grown = tracemalloc.get_traced_memory()[0] - before
+    tracemalloc.stop()
+    rec.close()
+    with (bag / 'c_0.mcap').open('rb') as f:
+        summary = make_reader(f).get_summary()
+    chunks = summary.chunk_indexes
+    assert summary.statistics.chunk_count == len(chunks) > 1000  # 4 kB chunks of 1.7 kB blocks
+    assert grown / len(chunks) < 300, f'{grown / len(chunks):.0f} B per chunk'
+    assert all(set(c.message_index_offsets) <= {1, 2} for c in chunks)
+    offsets = [c.chunk_start_offset for c in chunks]
+    assert offsets == sorted(offsets) and len(set(offsets)) == len(offsets)
+    assert verify_bag(bag).ok
+    assert sum(1 for _ in read_rosbags(bag)) == 200 + 2 * n
+
+
+def test_a_writer_without_the_chunk_index_list_is_refused():
+    from srm_stand.recorder import _compact_chunk_indexes
+
+    match = r'^mcap \S+: the writer has no empty chunk-index list to replace$'
+    with pytest.raises(RecorderError, match=match):
+        _compact_chunk_indexes(object())
+
+
 def test_split_by_size(tmp_path):
     bag = tmp_path / 's'
     _record_all(bag, n=300, chunk_size=16 * 1024, split_size=100 * 1024)

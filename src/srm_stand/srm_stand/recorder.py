@@ -255,6 +255,50 @@ class _Sink:
             self._fd = -1
 
 
+class _SerializedRecord:
+    """An MCAP record kept as its bytes, written as they are (``write(builder)``)."""
+
+    __slots__ = ('data',)
+
+    def __init__(self, data: bytes) -> None:
+        self.data = data
+
+    def write(self, builder: Any) -> None:
+        builder.write(self.data)
+
+
+class _ChunkIndexes(list):  # type: ignore[type-arg]
+    """The writer's chunk indexes (one per chunk, for the summary), each kept as its record's
+    bytes: about 200 B instead of a 1.3 kB ``ChunkIndex`` object with its dict of message-index
+    offsets, so that a long recording's memory stays flat (10 chunks/s at the 0.1 s flush
+    interval: 8 MB per 10 minutes as objects)."""
+
+    def append(self, index: Any) -> None:
+        from mcap.data_stream import RecordBuilder
+
+        builder = RecordBuilder()
+        index.write(builder)
+        super().append(_SerializedRecord(builder.end()))
+
+
+def _compact_chunk_indexes(writer: Any) -> None:
+    """Make ``writer`` (``mcap.writer.Writer``, pinned version) keep its chunk indexes as bytes."""
+    name = '_Writer__chunk_indices'  # mcap 1.6: the list finish() writes into the summary
+    current = getattr(writer, name, None)
+    if not isinstance(current, list) or current:
+        raise RecorderError(f'mcap {_mcap_version()}: the writer has no empty chunk-index list to replace')
+    setattr(writer, name, _ChunkIndexes())
+
+
+def _mcap_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version('mcap')
+    except PackageNotFoundError:
+        return '?'
+
+
 @dataclass(slots=True)
 class TopicStats:
     """One recorded topic: what rosbag2 lists under ``topics_with_message_count``."""
@@ -535,6 +579,7 @@ class BagRecorder:
         self._writer = Writer(
             self._sink, chunk_size=self.chunk_size, enable_crcs=True, enable_data_crcs=True,
             compression=CompressionType.ZSTD if self.compression == 'zstd' else CompressionType.NONE)
+        _compact_chunk_indexes(self._writer)
         self._writer.start(profile='ros2', library='srm_stand.recorder (mcap python)')
         self._schema_ids: dict[str, int] = {}
         self.files.append(_FileStats(path=name))
