@@ -13,7 +13,7 @@ import subprocess
 from datetime import UTC, datetime
 from pathlib import Path
 
-__all__ = ['machine_line', 'update_section']
+__all__ = ['cpu_speed_ms', 'machine_line', 'update_section']
 
 DOC = Path(__file__).resolve().parents[1] / 'docs' / 'benchmarks.md'
 HEADER = (
@@ -32,6 +32,27 @@ def machine_line() -> str:
         cpu = platform.processor()
     now = datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')
     return f'Measured {now} on {cpu or "unknown CPU"}, Python {platform.python_version()}.'
+
+
+def cpu_speed_ms(repeats: int = 5) -> float:
+    """Median CPU time, ms, of a fixed piece of work (a Python loop and 200 FFTs of 32768 points):
+    the speed of this machine at this moment. A virtual machine's speed varies with its host's
+    other tenants; latencies measured at a higher figure are inflated by as much."""
+    import time
+
+    import numpy as np
+
+    x = np.random.default_rng(0).normal(size=1 << 15)
+    times = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        s = 0
+        for i in range(300_000):
+            s += i
+        for _ in range(200):
+            np.fft.rfft(x)
+        times.append(time.process_time() - t0)
+    return 1e3 * float(np.median(times))
 
 
 def update_section(name: str, body: str) -> None:

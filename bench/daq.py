@@ -44,7 +44,7 @@ import numpy as np
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _report import machine_line, update_section
+from _report import cpu_speed_ms, machine_line, update_section
 
 from srm_stand.daq import ChannelSpec, DaqSender
 
@@ -245,7 +245,8 @@ class Probe:
 
         rclpy.init()
         self.node = rclpy.create_node('daq_bench_probe')
-        self.rows: list[tuple[str, int, int, int]] = []
+        #: sensor, stamp, frame, receipt in the callback, reception by DDS (both time.time_ns())
+        self.rows: list[tuple[str, int, int, int, int]] = []
         self.node.create_subscription(
             InstabilityStatus,
             '/analysis/status',
@@ -258,9 +259,12 @@ class Probe:
         self.t = threading.Thread(target=self._spin, daemon=True)
         self.t.start()
 
-    def _cb(self, m) -> None:
+    def _cb(self, m, info) -> None:
+        # DDS's reception time in this process, besides the callback's: the callback also waits
+        # for this process's sender thread (the GIL) and executor, which are not the graph's
         self.rows.append(
-            (m.sensor_id, m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.frame_index, time.time_ns())
+            (m.sensor_id, m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.frame_index, time.time_ns(),
+             int(info.get('received_timestamp') or 0))
         )
 
     def wait_statuses(self, want: int, stall: float = 15.0, timeout: float = 900.0) -> None:
@@ -306,18 +310,21 @@ def _lookahead(fs: float) -> int:
 
 
 def _latency(
-    rows: list[tuple[str, int, int, int]], timing: dict[str, np.ndarray], t0_ns: int, fs: float, block_n: int
+    rows: list[tuple[str, int, int, int, int]], timing: dict[str, np.ndarray], t0_ns: int, fs: float,
+    block_n: int,
 ) -> dict[str, float]:
     """Block-arrival to verdict-receipt latencies, s (see the module docstring).
 
     The frame of a status centred at sample ``c`` ends at sample ``c + L - 1`` (``L`` =
     :func:`_lookahead`); the block holding that sample completed the frame, and the latency
-    is the status receipt minus the time the DAQ sent that block's last sample (and, second
-    column, minus the time the acquisition node published it).
+    is the status's reception by DDS in the probe minus the time the DAQ sent that block's last
+    sample (second column: minus the time the acquisition node published it; third: the
+    probe's Python callback instead of the DDS reception).
     """
     look = _lookahead(fs)
     lat, early = [], []
-    for sensor, stamp, frame, recv in rows:
+    for sensor, stamp, frame, recv_cb, recv_dds in rows:
+        recv = recv_dds or recv_cb
         if frame < 0 or f'{sensor}.index' not in timing:
             continue
         idx, ns = timing[f'{sensor}.index'], timing[f'{sensor}.ns']
@@ -327,7 +334,7 @@ def _latency(
         if j < 0 or need >= idx[j] + block_n:
             continue  # not a block of this run (e.g. the final partial block)
         due = t0_ns + (int(idx[j]) + block_n) * 1e9 / fs  # its last sample left the DAQ
-        lat.append(((recv - due) / 1e9, (recv - ns[j]) / 1e9))
+        lat.append(((recv - due) / 1e9, (recv - ns[j]) / 1e9, (recv_cb - due) / 1e9))
         early.append(recv < ns[j])  # a verdict before its block was published: attribution wrong
     if not lat:
         return {'n': 0}
@@ -341,6 +348,10 @@ def _latency(
         'max_s': float(a[:, 0].max()),
         'pub_p50_s': float(np.percentile(a[:, 1], 50)),
         'pub_p99_s': float(np.percentile(a[:, 1], 99)),
+        'callback_p50_s': float(np.percentile(a[:, 2], 50)),
+        'callback_p99_s': float(np.percentile(a[:, 2], 99)),
+        'callback_max_s': float(a[:, 2].max()),
+        'dds_reception': bool(all(r[4] for r in rows)),
     }
 
 
@@ -395,7 +406,7 @@ def graph_run(
     lat = _latency(probe.rows if probe else [], timing, sent['t0_ns'], fs, round(block * fs))
     if probe:  # the raw receipts, for a look at the latency against time
         np.savez(out / 'statuses.npz', sensor=np.array([r[0] for r in probe.rows]),
-                 receipt=np.array([r[1:] for r in probe.rows], dtype=np.int64).reshape(-1, 3))
+                 receipt=np.array([r[1:] for r in probe.rows], dtype=np.int64).reshape(-1, 4))
     # the acquisition node's own share: last sample of a block due at the sender -> block published
     own = (
         np.concatenate(
@@ -544,8 +555,10 @@ def main() -> int:
     result: dict[str, object] = {}
     if 'graph' not in args.skip:
         analysis = {k: yaml.safe_load(v) for k, v in (a.split('=', 1) for a in args.analysis_param)}
+        speed_before = cpu_speed_ms()
         r = graph_run(args.duration, tmp / 'graph', block=args.graph_block, frame=args.graph_block,
                       analysis=analysis)
+        r['cpu_speed_ms'] = (speed_before, cpu_speed_ms())
         result['graph'] = r
         a, lat, s = r['acq'], r['latency'], r['sent']
         zero = a['samples'] == s['samples'] * 8 and a['samples_missing'] == 0 and a['frames_lost'] == 0
@@ -553,6 +566,11 @@ def main() -> int:
             '**8 channels x 100 kHz float32, TCP loopback, analysis on all 8 + recorder** '
             f'({args.graph_block * 1e3:g} ms blocks, {args.duration:g} s'
             f'{" — shorter than the 10 min target" if args.duration < 600 else ""}):',
+            '',
+            'Speed of the machine (`bench/_report.py` `cpu_speed_ms`: CPU time of a fixed loop and 200 '
+            'FFTs, median of 5; on the AMD EPYC VM of 2026-12-24 77-106 ms in its fast phases and 150-175 '
+            'ms in its slow ones, which double every CPU time and the latencies with them): '
+            f'{r["cpu_speed_ms"][0]:.0f} ms before the run, {r["cpu_speed_ms"][1]:.0f} ms after.',
             '',
             '| quantity | value | target |',
             '|---|---|---|',
@@ -574,11 +592,17 @@ def main() -> int:
                 f'| block published by the acquisition node to verdict: p50, p99 | '
                 f'{lat["pub_p50_s"] * 1e3:.1f}, {lat["pub_p99_s"] * 1e3:.1f} ms | |'
             )
+            where = 'received by DDS in the probe' if lat['dds_reception'] else "the probe's callback"
             lines.append(
-                f'| block arrival (its last sample sent by the DAQ) to verdict, {lat["n"]} statuses: '
-                'p50, p99, max | '
+                f'| block arrival (its last sample sent by the DAQ) to verdict {where}, {lat["n"]} '
+                'statuses: p50, p99, max | '
                 f'{lat["p50_s"] * 1e3:.1f}, {lat["p99_s"] * 1e3:.1f}, {lat["max_s"] * 1e3:.1f} ms | '
                 f'p99 < 20 ms {"(met)" if lat["p99_s"] < 0.02 else "(NOT met)"} |'
+            )
+            lines.append(
+                "| the same to the probe's Python callback (in the sender's process): p50, p99, max | "
+                f'{lat["callback_p50_s"] * 1e3:.1f}, {lat["callback_p99_s"] * 1e3:.1f}, '
+                f'{lat["callback_max_s"] * 1e3:.1f} ms | |'
             )
         else:
             lines.append(
