@@ -36,8 +36,8 @@ def machine_line() -> str:
 
 def cpu_speed_ms(repeats: int = 5) -> float:
     """Median CPU time, ms, of a fixed piece of work (a Python loop and 200 FFTs of 32768 points):
-    the speed of this machine at this moment. A virtual machine's speed varies with its host's
-    other tenants; latencies measured at a higher figure are inflated by as much."""
+    a rough indicator of this machine's speed at this moment (a virtual machine's speed varies
+    with its host's other tenants; this small, cache-resident work does not catch every slowdown)."""
     import time
 
     import numpy as np

@@ -568,9 +568,10 @@ def main() -> int:
             f'{" — shorter than the 10 min target" if args.duration < 600 else ""}):',
             '',
             'Speed of the machine (`bench/_report.py` `cpu_speed_ms`: CPU time of a fixed loop and 200 '
-            'FFTs, median of 5; on the AMD EPYC VM of 2026-12-24 77-106 ms in its fast phases and 150-175 '
-            'ms in its slow ones, which double every CPU time and the latencies with them): '
-            f'{r["cpu_speed_ms"][0]:.0f} ms before the run, {r["cpu_speed_ms"][1]:.0f} ms after.',
+            f'FFTs, median of 5): {r["cpu_speed_ms"][0]:.0f} ms before the run, {r["cpu_speed_ms"][1]:.0f} '
+            'ms after. It is a rough indicator only: on the AMD EPYC VM of 2026-12-24 it read 46-175 ms, '
+            "and the graph's CPU times for the same work differed by up to 2x between runs (and within "
+            'one run, when the host slowed down).',
             '',
             '| quantity | value | target |',
             '|---|---|---|',
