@@ -329,7 +329,16 @@ def _summary(path: Path) -> dict[str, object]:
     return {f: 'nan' if isinstance(v, float) and math.isnan(v) else v for f, v in values.items()}
 
 
-@pytest.mark.parametrize('tls', [False, True], ids=['udp', 'tls'])
+#: A rare defect over Fast DDS 2.14's TCP + TLS transport, not understood yet: a node of the stand
+#: host is not discovered within the start-up barrier's 30 s ("start-up barrier: not ready after
+#: 30 s: recorder not up"). Seen in 2 of about 12 full CI runs (2026-12-15, 2026-12-24), never
+#: in 10 runs of these tests alone, idle or under two busy loops. The product says so in one line
+#: and exits 1. These tests run the graph once more on exactly that failure, and fail on any
+#: other failure or on a second one.
+TLS_DISCOVERY_RETRY = pytest.mark.flaky(reruns=1, only_rerun=[r'start-up barrier: not ready after \d+ s'])
+
+
+@pytest.mark.parametrize('tls', [False, pytest.param(True, marks=TLS_DISCOVERY_RETRY)], ids=['udp', 'tls'])
 def test_full_graph_split_matches_one_host(lab3: Lab, tmp_path: Path, tls: bool) -> None:
     """Replay + recorder on the stand host, analysis + flight in the control room: the same
     recorded counts and the same flight summary as the whole graph on one host (local mode);
@@ -463,6 +472,7 @@ def _tls_run(lab: Lab, tmp_path: Path, *, intruders: bool) -> tuple[int, dict[st
     return _counts(tmp_path / 'rec_b').get('/stand/pressure/block', 0), lines
 
 
+@TLS_DISCOVERY_RETRY
 def test_tls_graph_over_two_hosts(lab3: Lab, tmp_path: Path) -> None:
     """`--network lab --tls KS` (TCP + TLS, certificates of the keystore): the control room's
     recorder gets every block of the stand's replay. (It used to miss the first ones: its
