@@ -173,6 +173,8 @@ def _send(
     t0_ns = time.time_ns()
     start = time.monotonic()
     max_lag = 0.0
+    # when each frame was handed to the socket (time.time_ns()): the frame's arrival
+    done_ns = np.zeros(frames, dtype=np.int64)
     for k in range(frames):
         due = start + (k + 1) * frame
         lag = time.monotonic() - due
@@ -186,6 +188,7 @@ def _send(
             else np.concatenate([data[lo:], data[: lo + n - len(data)]])
         )
         tx.send(block, daq_time_ns=t0_ns + round(k * n / fs * 1e9), transmit=not (drop and k in drop))
+        done_ns[k] = time.time_ns()
     end_lag = time.monotonic() - (start + frames * frame)
     tx.close()
     return {
@@ -196,6 +199,8 @@ def _send(
         'end_lag_s': end_lag,
         'wall_s': time.monotonic() - start,
         'start': start,
+        'frame_samples': n,
+        'done_ns': done_ns,
     }
 
 
@@ -311,7 +316,7 @@ def _lookahead(fs: float) -> int:
 
 def _latency(
     rows: list[tuple[str, int, int, int, int]], timing: dict[str, np.ndarray], t0_ns: int, fs: float,
-    block_n: int,
+    block_n: int, *, done_ns: np.ndarray | None = None, frame_n: int = 0,
 ) -> dict[str, float]:
     """Block-arrival to verdict-receipt latencies, s (see the module docstring).
 
@@ -319,7 +324,11 @@ def _latency(
     :func:`_lookahead`); the block holding that sample completed the frame, and the latency
     is the status's reception by DDS in the probe minus the time the DAQ sent that block's last
     sample (second column: minus the time the acquisition node published it; third: the
-    probe's Python callback instead of the DDS reception).
+    probe's Python callback instead of the DDS reception). With ``done_ns`` (when the sender
+    handed each ``frame_n``-sample frame to the socket), a fourth: minus the time the frame
+    holding the block's last sample was actually sent. The schedule (first column) counts the
+    sender's own lateness too: it is a thread of this process, on the graph's 2 cores, not a
+    DAQ box.
     """
     look = _lookahead(fs)
     lat, early = [], []
@@ -334,7 +343,10 @@ def _latency(
         if j < 0 or need >= idx[j] + block_n:
             continue  # not a block of this run (e.g. the final partial block)
         due = t0_ns + (int(idx[j]) + block_n) * 1e9 / fs  # its last sample left the DAQ
-        lat.append(((recv - due) / 1e9, (recv - ns[j]) / 1e9, (recv_cb - due) / 1e9))
+        sent = due
+        if done_ns is not None and frame_n:
+            sent = int(done_ns[min(len(done_ns) - 1, (int(idx[j]) + block_n - 1) // frame_n)])
+        lat.append(((recv - due) / 1e9, (recv - ns[j]) / 1e9, (recv_cb - due) / 1e9, (recv - sent) / 1e9))
         early.append(recv < ns[j])  # a verdict before its block was published: attribution wrong
     if not lat:
         return {'n': 0}
@@ -351,6 +363,9 @@ def _latency(
         'callback_p50_s': float(np.percentile(a[:, 2], 50)),
         'callback_p99_s': float(np.percentile(a[:, 2], 99)),
         'callback_max_s': float(a[:, 2].max()),
+        'sent_p50_s': float(np.percentile(a[:, 3], 50)),
+        'sent_p99_s': float(np.percentile(a[:, 3], 99)),
+        'sent_max_s': float(a[:, 3].max()),
         'dds_reception': bool(all(r[4] for r in rows)),
     }
 
@@ -403,7 +418,13 @@ def graph_run(
         rc = g.stop()
     acq = json.loads((out / 'acq.json').read_text())
     timing = dict(np.load(timing_file))
-    lat = _latency(probe.rows if probe else [], timing, sent['t0_ns'], fs, round(block * fs))
+    done_ns = sent.pop('done_ns')
+    lat = _latency(probe.rows if probe else [], timing, sent['t0_ns'], fs, round(block * fs), done_ns=done_ns,
+                   frame_n=sent['frame_samples'])
+    # the sender's lateness: frame handed to the socket - when its last sample was due
+    due_ns = sent['t0_ns'] + (np.arange(len(done_ns)) + 1) * sent['frame_samples'] * 1e9 / fs
+    late = (done_ns - due_ns) / 1e9
+    sent['late_p50_s'], sent['late_p99_s'] = float(np.percentile(late, 50)), float(np.percentile(late, 99))
     if probe:  # the raw receipts, for a look at the latency against time
         np.savez(out / 'statuses.npz', sensor=np.array([r[0] for r in probe.rows]),
                  receipt=np.array([r[1:] for r in probe.rows], dtype=np.int64).reshape(-1, 4))
@@ -453,6 +474,7 @@ def ingest_run(rate: float, n_ch: int, seconds: float, out: Path, block: float) 
         g.wait_ready()
         time.sleep(1.0)
         sent = _send(f'tcp://127.0.0.1:{port}', n_ch, rate, seconds, frame=0.02)
+        sent.pop('done_ns')
         _wait_recorded(out / 'rec', sent['samples'] * n_ch // round(block * rate))
         time.sleep(1.0)
     finally:
@@ -505,6 +527,7 @@ def udp_run(seconds: float) -> dict[str, object]:
     acq.start()
     before = _rcvbuf_errors()
     sent = _send(acq.url, n_ch, fs, seconds, drop=drop)
+    sent.pop('done_ns')
     time.sleep(1.0)
     acq.wait_idle(10.0)
     acq.stop()
@@ -599,6 +622,13 @@ def main() -> int:
                 'statuses: p50, p99, max | '
                 f'{lat["p50_s"] * 1e3:.1f}, {lat["p99_s"] * 1e3:.1f}, {lat["max_s"] * 1e3:.1f} ms | '
                 f'p99 < 20 ms {"(met)" if lat["p99_s"] < 0.02 else "(NOT met)"} |'
+            )
+            lines.append(
+                '| the same from the block\'s actual send (the sender is a thread of this process '
+                'on the same 2 cores: late by p50 / p99 '
+                f'{s["late_p50_s"] * 1e3:.1f} / {s["late_p99_s"] * 1e3:.1f} ms): p50, p99, max | '
+                f'{lat["sent_p50_s"] * 1e3:.1f}, {lat["sent_p99_s"] * 1e3:.1f}, '
+                f'{lat["sent_max_s"] * 1e3:.1f} ms | |'
             )
             lines.append(
                 "| the same to the probe's Python callback (in the sender's process): p50, p99, max | "

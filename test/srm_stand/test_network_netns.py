@@ -330,12 +330,14 @@ def _summary(path: Path) -> dict[str, object]:
 
 
 #: A defect over Fast DDS 2.14's TCP + TLS transport, not understood yet: one node of the graph
-#: (the stand's recorder once, the control room's flight once) is not discovered within the
-#: start-up barrier's 30 s ("start-up barrier: not ready after 30 s: flight not up"). It hit
-#: the first attempt in 2 of 3 full CI runs on 2026-12-24 (parallel tests), never in 10 runs of
-#: these tests alone, idle or under two busy loops. The product says so in one line and exits 1.
-#: These tests run the graph again, at most twice, on exactly that failure; they fail on any
-#: other failure and on a third one.
+#: (the stand's recorder twice, the control room's flight once) is not discovered within the
+#: start-up barrier's 30 s ("start-up barrier: not ready after 30 s: recorder not up"). It hit
+#: the first attempt of one of the three TLS graph tests in 3 of 4 full CI runs on 2026-12-24
+#: (parallel tests). Here it hit 1 of 97 runs of these tests alone: idle, under two or six busy
+#: loops plus disk writes, two test files in parallel, the whole suite. Fast DDS logs no
+#: warning about it. The product says so in one line and exits 1. Every test that runs a TLS
+#: graph runs it again, at most twice, on exactly that failure; it fails on any other failure
+#: and on a third one.
 TLS_DISCOVERY_RETRY = pytest.mark.flaky(reruns=2, only_rerun=[r'start-up barrier: not ready after \d+ s'])
 
 
@@ -485,6 +487,7 @@ def test_tls_graph_over_two_hosts(lab3: Lab, tmp_path: Path) -> None:
     assert got == _counts(BAG)['/stand/pressure/block']
 
 
+@TLS_DISCOVERY_RETRY
 def test_tls_intruders_receive_and_inject_nothing(lab3: Lab, tmp_path: Path) -> None:
     """With `--tls`, three intruders that know the server's address (no TLS over UDP, TCP
     without TLS, a certificate of another keystore) receive no block, and none of their forged
