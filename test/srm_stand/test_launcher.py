@@ -323,7 +323,8 @@ def _catches_sigint(pid: int) -> bool:
     ``trap``, and a SIGINT sent then is swallowed by the shell, never reaching the launcher.
     """
     try:
-        if b'srm_stand.cli' not in Path(f'/proc/{pid}/cmdline').read_bytes():
+        # an argument of its own: the shell's one argument, the -c script, contains it too
+        if b'srm_stand.cli' not in Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0'):
             return False
         for line in Path(f'/proc/{pid}/status').read_text().splitlines():
             if line.startswith('SigCgt:'):
