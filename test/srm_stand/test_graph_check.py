@@ -10,6 +10,7 @@ from srm_stand.graph_check import (
     GRAPH_ID_ENV,
     account,
     barrier_missing,
+    barrier_timeout_message,
     check_remaps,
     format_table,
     graph_id,
@@ -180,3 +181,17 @@ def test_check_remaps_fine_and_warnings() -> None:
     errors, warnings = check_remaps([('/not/there', '/x')], KNOWN)
     assert errors == [] and warnings == ['remap /not/there:=/x: no topic /not/there in the bag or the graph; '
                                          'the remap does nothing']
+
+
+def test_barrier_timeout_message_hints_at_the_tls_defect_only_over_tls_and_for_a_node_not_up() -> None:
+    missing = ['recorder not up', 'flight: /stand/thrust matched 0 of 1 publishers']
+    plain = barrier_timeout_message(30.0, missing, env={})
+    assert plain == ('start-up barrier: not ready after 30 s: recorder not up; '
+                     'flight: /stand/thrust matched 0 of 1 publishers')
+    tls = barrier_timeout_message(30.0, missing, env={'SRM_TLS': '/lab/ks'})
+    assert tls.startswith(plain)
+    assert tls.endswith('(over TCP + TLS a node is now and then never discovered, a known Fast DDS defect: '
+                        'run the same command again; docs/network.md)')
+    # every node up, a matching problem: no hint (that is not the defect)
+    assert barrier_timeout_message(2.5, missing[1:], env={'SRM_TLS': '/lab/ks'}) == (
+        'start-up barrier: not ready after 2.5 s: flight: /stand/thrust matched 0 of 1 publishers')

@@ -52,7 +52,7 @@ from srm_stand.daq.acquisition import Acquisition
 from srm_stand.daq.session import Gap, Notice, RecordStart, block_topic
 from srm_stand.daq.trigger import FiringResult, TriggeredRecorder, parse_trigger
 from srm_stand.errors import SrmStandError
-from srm_stand.graph_check import barrier_missing
+from srm_stand.graph_check import barrier_missing, barrier_timeout_message
 from srm_stand.replay import Decimator
 from srm_stand.replay_node import stamp
 
@@ -494,9 +494,7 @@ class AcquireNode(GraphNode):
                 self.get_logger().info(f'start-up barrier passed in {time.monotonic() - t0:.2f} s')
                 return True
             if time.monotonic() - t0 > timeout:
-                self.get_logger().error(
-                    f'start-up barrier: not ready after {timeout:g} s: ' + '; '.join(missing)
-                )
+                self.get_logger().error(barrier_timeout_message(timeout, missing))
                 self.exit_code = 2
                 self.done.set()
                 return False

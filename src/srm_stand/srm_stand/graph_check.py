@@ -34,8 +34,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ['GRAPH_ID_ENV', 'Row', 'account', 'barrier_missing', 'check_remaps', 'format_table', 'graph_id',
-           'hidden', 'parse_remaps_args', 'parse_report']
+__all__ = ['GRAPH_ID_ENV', 'Row', 'account', 'barrier_missing', 'barrier_timeout_message', 'check_remaps',
+           'format_table', 'graph_id', 'hidden', 'parse_remaps_args', 'parse_report']
 
 #: rclpy's own topics: not part of the graph's accounting
 INTERNAL_TOPICS = ('/rosout', '/parameter_events')
@@ -129,6 +129,22 @@ def barrier_missing(reports: Mapping[str, Mapping[str, Any]], wait_nodes: Sequen
         if t not in pubs:
             missing.append(f'{t}: not published (asked to wait for {n} subscriber(s))')
     return missing
+
+
+def barrier_timeout_message(timeout: float, missing: Sequence[str], *,
+                            env: Mapping[str, str] | None = None) -> str:
+    """The one line of a start-up barrier that gave up after ``timeout`` s on ``missing``.
+
+    In the lab mode with TLS (``SRM_TLS`` set) a node that is not up at all gets a hint: Fast
+    DDS 2.14 over TCP + TLS now and then never discovers one node (docs/network.md), and
+    running the same command again works.
+    """
+    text = f'start-up barrier: not ready after {timeout:g} s: ' + '; '.join(missing)
+    env = os.environ if env is None else env
+    if env.get('SRM_TLS', '').strip() and any(m.endswith(' not up') for m in missing):
+        text += (' (over TCP + TLS a node is now and then never discovered, a known Fast DDS defect: '
+                 'run the same command again; docs/network.md)')
+    return text
 
 
 @dataclass

@@ -46,7 +46,7 @@ from srm_stand import topics
 from srm_stand.bag_io import message_class
 from srm_stand.base_node import GraphNode, qos_profile, run_node
 from srm_stand.errors import ReplayError, SrmStandError
-from srm_stand.graph_check import barrier_missing
+from srm_stand.graph_check import barrier_missing, barrier_timeout_message
 from srm_stand.replay import (
     BLOCK_TOPICS,
     LATCHED_TOPICS,
@@ -361,7 +361,7 @@ class ReplayNode(GraphNode):
                 self._graph_started = True
                 return True
             if time.monotonic() - t0 > timeout:
-                raise ReplayError(f'start-up barrier: not ready after {timeout:g} s: ' + '; '.join(missing))
+                raise ReplayError(barrier_timeout_message(timeout, missing))
             time.sleep(0.005)
         return False
 
