@@ -50,7 +50,11 @@ def test_csv_appended_in_pieces_with_a_bad_line(tmp_path: Path) -> None:
     assert sink.records[0].channels[0].sample_rate == pytest.approx(fs)
     errors = sink.texts('error')
     assert len(errors) == 1 and "line 1503: column 'p_head [MPa]': not a number: 'oops'" in errors[0]
-    assert [b.first_index for b in sink.blocks if b.sensor_id == 'p_head'][:2] == [0, 700]
+    # published as the file grew, in contiguous blocks (one per read: how many depends on
+    # when a poll falls between the writer's OS writes, an 8 KiB buffer at a time)
+    blocks = [b for b in sink.blocks if b.sensor_id == 'p_head']
+    assert len(blocks) >= 2
+    assert [b.first_index for b in blocks] == np.cumsum([0] + [len(b.samples) for b in blocks[:-1]]).tolist()
     assert acq.stats()['samples_missing'] == 0
 
 
