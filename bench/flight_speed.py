@@ -21,7 +21,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
 
-from _report import machine_line, update_section
+from _report import cpu_speed_ms, machine_line, update_section
 
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL = ROOT / 'bags' / 'sprm01_288K_nominal'
@@ -137,8 +137,10 @@ def bench_node(repeats: int = 4) -> dict:
 
 
 def main() -> int:
+    speed = cpu_speed_ms()
     off = bench_offline()
     nd = bench_node()
+    speed_after = cpu_speed_ms()
     ok_off = all(off[el][0] < 0.2 for el in (45.0, 20.0))
     load = os.getloadavg()[0]
     ok_node = nd['burn_load'] < 0.10
@@ -147,8 +149,9 @@ def main() -> int:
         '',
         'Command: `source tools/env.sh && python bench/flight_speed.py`',
         '',
-        f'{machine_line()} Load average at the end: {load:.1f} (2 cores shared by the team: CPU times are '
-        'inflated by contention).',
+        f'{machine_line()} Load average at the end: {load:.1f} (on this VM the CPU time of the same '
+        'work varies by up to 1.7x over a day). Speed of the machine (`bench/_report.py` `cpu_speed_ms`, '
+        f'lower is faster; 46-175 ms seen on this VM): {speed:.0f} ms before, {speed_after:.0f} ms after.',
         '',
         f'Offline trajectory (`simulate`: the batch core\'s float loop, DP5 rtol 1e-5, steps on every '
         f'thrust sample while burning, plus the critical-period probe), thrust `{off["source"]}`, CPU time '
@@ -169,7 +172,8 @@ def main() -> int:
         f'`/stand/thrust` at 1 kHz (10 messages every 10 ms) by this script, {nd["flights"]} firings, '
         f'{nd["messages"]} messages, node CPU from /proc over {nd["wall"]:.1f} s:',
         '',
-        f'- following the thrust (ignition to 50 ms before burnout, /flight/state at 25 Hz): '
+        f'- following the thrust (ignition to 50 ms before burnout, /flight/state at 25 Hz, '
+        f'`live_rtol` 1e-4): '
         f'**{100 * nd["burn_load"]:.1f} %** of one core (target < 10 %: {"ok" if ok_node else "MISSED"})',
         f'- whole run, including the ballistic completion to impact at each burnout (a one-off burst '
         f'of about one offline trajectory) and the idle time between firings: '

@@ -94,7 +94,8 @@ def test_flight_node_follows_thrust_and_publishes_summary(tmp_path: Path) -> Non
     s = summaries[-1]
     with warnings.catch_warnings():
         warnings.simplefilter('ignore')
-        ref = simulate(load_rocket(), curve, elevation_deg=30.0).summary
+        ref_result = simulate(load_rocket(), curve, elevation_deg=30.0)
+    ref = ref_result.summary
     # the summary is flown from the whole received record through the offline path
     assert s.range == pytest.approx(ref.range, rel=1e-6)
     assert s.apogee == pytest.approx(ref.apogee, rel=1e-6)
@@ -109,6 +110,13 @@ def test_flight_node_follows_thrust_and_publishes_summary(tmp_path: Path) -> Non
     assert all(b > a for a, b in itertools.pairwise(ts))
     powered = [m for m in states if m.phase == FlightState.PHASE_POWERED]
     assert powered and max(m.thrust for m in powered) > 30000.0
+    # the live flight (live_rtol 1e-4, display only) follows the offline trajectory: speed and
+    # position within 0.1 % (+ 1 cm / 1 cm/s near the start) at the same flight time
+    t_live = np.array([m.t for m in powered])
+    for name in ('v', 'x', 'y'):
+        got = [getattr(m, name) for m in powered]
+        want = np.interp(t_live, ref_result.t, getattr(ref_result, name))
+        np.testing.assert_allclose(got, want, rtol=1e-3, atol=0.01, err_msg=f'live {name} against offline')
     assert states[-1].phase == FlightState.PHASE_IMPACT and states[-1].x == pytest.approx(s.range, rel=1e-6)
     assert all(m.header.frame_id == 'launcher' and m.mass <= 60.0 + 1e-9 for m in states)
     assert paths and len(paths[-1].poses) > 10 and paths[-1].header.frame_id == 'launcher'

@@ -77,3 +77,31 @@ def test_each_executor_delivers_and_counts(context, kind):
     finally:
         executor.shutdown()
         node.destroy_node()
+
+
+def test_readiness_is_looked_at_less_often_once_settled_and_at_once_again_on_a_change(context, monkeypatch):
+    from std_msgs.msg import String
+
+    monkeypatch.setattr(base_node, 'READY_SETTLE_S', 0.3)
+    node = _Node(context)
+    executor = base_node.make_executor('events', context=context)
+    executor.add_node(node)
+    fast, slow = round(base_node.READY_FAST_S * 1e9), round(base_node.READY_SLOW_S * 1e9)
+
+    def spin_until(cond, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while not cond() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        return cond()
+
+    try:
+        assert node._ready_timer.timer_period_ns == fast
+        assert spin_until(lambda: node._ready_timer.timer_period_ns == slow, 5.0)
+        before = node._last_report
+        pub = node.create_publisher(String, '/base_node_ready_test', 10)  # the report changes
+        assert spin_until(lambda: node._last_report != before, 2.0)
+        assert '/base_node_ready_test' in node._last_report and node._ready_timer.timer_period_ns == fast
+        node.destroy_publisher(pub)
+    finally:
+        executor.shutdown()
+        node.destroy_node()

@@ -6,6 +6,7 @@ flight:
     reference_thrust: ''         # nominal thrust source for /flight/summary d_* fields ('' = none)
     state_rate_hz: 25.0          # /flight/state rate, Hz of flight time [1, 1000]
     path_rate_hz: 5.0            # /flight/path rate, Hz of wall time [0.1, 50]
+    live_rtol: 1.0e-4            # rtol of the live flight behind /flight/state (display only) [1e-8, 1e-3]
     ignition_threshold_n: 500.0  # thrust starting a flight, N
     burnout_fraction: 0.02       # burnout when thrust < this fraction of the peak ...
     burnout_hold_s: 0.05         # ... for this long, s

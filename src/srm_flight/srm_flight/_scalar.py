@@ -15,6 +15,7 @@ helpers with one-column arrays.
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 from typing import TYPE_CHECKING
 
@@ -29,6 +30,14 @@ __all__ = ['SCALAR_MAX', 'advance_scalar']
 
 #: Largest number of samples integrated by the scalar loop.
 SCALAR_MAX = 4
+
+
+@functools.cache
+def _atmosphere_lists() -> tuple[list[float], list[float]]:
+    """The ISA tables of the batch core (density kg/m^3, speed of sound m/s) as lists, once."""
+    from srm_flight import batch as core
+
+    return core._RHO.tolist(), core._SOUND.tolist()
 
 
 def _sample_rhs(b: BatchFlight, i: int):
@@ -55,21 +64,16 @@ def _sample_rhs(b: BatchFlight, i: int):
     kap = b._kappa.tolist()
     gamp = inp.gust_amp[i].tolist()
     gph = inp.gust_phase[i].tolist()
-    lists = b.__dict__.get('_lists')
-    if lists is None:  # the shared tables as lists, once per flight (the live node advances often)
-        lists = b._lists = {
-            'rho': core._RHO.tolist(),
-            'a': core._SOUND.tolist(),
-            'tab': [t.tolist() for t in b._tab],
-            'mq': b._mq.tolist(),
-        }
-    rho_t, a_t = lists['rho'], lists['a']
+    rho_t, a_t = _atmosphere_lists()
     z0, inv_dz, nz = core._Z0, 1.0 / core._DZ, core._NZ
     m0a, dma, dad = b._m0, b._dm, b._da
     m_hi, a_hi = b._m_hi, b._a_hi
     nm, na = b._nm, b._na
-    tx, tz, tm = lists['tab']
-    mq = lists['mq']
+    # the rocket's fine tables as lists, made once when its AeroTables was built (b._tab and
+    # b._mq are the same values as arrays): not 3 x 120701 floats converted per flight
+    aero = r.aero
+    tx, tz, tm = aero._fx, aero._fz, aero._fm
+    mq = aero._fine_mq
     use_cstar = b._use_cstar
     k_isp = b._k_isp
     thrust_on = o.thrust and not b.thrust.empty

@@ -48,6 +48,9 @@ FRAME = 'launcher'
 _WAITING, _FLYING, _DONE = 'waiting', 'flying', 'done'
 
 
+_T = {'adv': 0.0, 'drain': 0.0, 'n': 0, 'calls': 0}
+
+
 def decode_wrench_stamped(buf: bytes) -> tuple[int, float]:
     """(stamp ns, wrench.force.x) of a CDR-serialized geometry_msgs/WrenchStamped.
 
@@ -103,6 +106,13 @@ class FlightNode(GraphNode):
         self.declare_parameter(
             'path_rate_hz', 5.0, _fp('/flight/path publish rate, Hz (wall time)', 0.1, 50.0)
         )
+        self.declare_parameter(
+            'live_rtol',
+            1e-4,
+            _fp('relative tolerance of the incremental flight behind /flight/state during the burn '
+                '(display only: /flight/summary is flown from the whole record at the offline 1e-5)',
+                1e-8, 1e-3),
+        )
         self.declare_parameter('ignition_threshold_n', 500.0, _fp('thrust starting a flight, N', 1e-3, 1e7))
         self.declare_parameter(
             'burnout_fraction', 0.02, _fp('burnout: thrust below this fraction of the peak', 1e-4, 0.5)
@@ -154,6 +164,7 @@ class FlightNode(GraphNode):
             raise FlightInputError(f'parameter rocket: {exc}') from None
         self.state_dt = 1.0 / float(gp('state_rate_hz').value)
         self.path_dt = 1.0 / float(gp('path_rate_hz').value)
+        self.live_rtol = float(gp('live_rtol').value)
         self.ignition_n = float(gp('ignition_threshold_n').value)
         self.burnout_fraction = float(gp('burnout_fraction').value)
         self.hold = float(gp('burnout_hold_s').value)
@@ -269,6 +280,14 @@ class FlightNode(GraphNode):
         self._on_sample(ns, F)
 
     def _drain_thrust(self) -> None:
+        _c0 = time.process_time()
+        try:
+            self._drain_thrust0()
+        finally:
+            _T['drain'] += time.process_time() - _c0
+            _T['calls'] += 1
+
+    def _drain_thrust0(self) -> None:
         sub = self._thrust_sub
         for _ in range(5000):
             with sub.handle:
@@ -276,6 +295,7 @@ class FlightNode(GraphNode):
             if taken is None:
                 return
             self.count_consumed_message(sub.topic_name)
+            _T['n'] += 1
             self._on_thrust_raw(taken[0])
 
     def destroy_node(self) -> None:
@@ -362,13 +382,15 @@ class FlightNode(GraphNode):
             self.table.append((ns - t0_ns) * 1e-9, F)
         self.peak = max(F, F0)
         self.last_above = (ns - t0_ns) * 1e-9
-        # error-controlled steps (not one per thrust sample): the 10 % CPU budget at 1 kHz
+        # error-controlled steps (not one per thrust sample) at a display tolerance: the 10 %
+        # CPU budget at 1 kHz (rtol 1e-4 against 1e-5: 30 % fewer CPU, speed within 0.02 %)
         self.flight = Flight(
             self.rocket,
             self.table,
             elevation_deg=self.elevation_deg,
             output_dt=self.state_dt,
             knot_steps=False,
+            rtol=self.live_rtol,
         )
         self.mode = _FLYING
         self.next_state_t = 0.0
@@ -381,7 +403,9 @@ class FlightNode(GraphNode):
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter('always')
+                _c0 = time.process_time()
                 self.flight.advance(t)
+                _T['adv'] += time.process_time() - _c0
             self._log_warnings(caught)
         except FlightError as exc:
             self.get_logger().error(f'flight integration failed: {exc}; waiting for the next firing')
@@ -479,6 +503,7 @@ class FlightNode(GraphNode):
             self.path_poses.append(self._pose(self.flight.t, s.x, s.y, s.phi))
 
     def _complete(self) -> None:
+        print('T', {k: round(v, 4) for k, v in _T.items()}, 'cpu', round(time.process_time(), 3), flush=True)
         assert self.flight is not None
         self.mode = _DONE
         try:

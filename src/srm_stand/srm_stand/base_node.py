@@ -73,6 +73,9 @@ PARAMETER_ERRORS: tuple[type[Exception], ...] = (
     ParameterException)
 
 
+#: Readiness reports (the start-up barrier): looked at every READY_FAST_S s, and every
+#: READY_SLOW_S s once nothing has changed for READY_SETTLE_S s (a change: fast again).
+READY_FAST_S, READY_SLOW_S, READY_SETTLE_S = 0.05, 0.5, 5.0
 #: Values of ``SRM_EXECUTOR``: the executor :func:`run_node` spins.
 EXECUTORS = ('events', 'single')
 
@@ -190,7 +193,8 @@ class GraphNode(Node):
         self._ready_pub = super().create_publisher(String, READY.name, qos_profile(READY))
         self._last_report = ''
         super().create_subscription(String, PROBE.name, self._on_probe, qos_profile(PROBE))
-        self._ready_timer = self.create_timer(0.05, self._publish_readiness)
+        self._ready_changed = time.monotonic()
+        self._ready_timer = self.create_timer(READY_FAST_S, self._publish_readiness)
 
     # -- endpoints ----------------------------------------------------------------------
     def create_publisher(self, msg_type: Any, topic: str, qos_profile: Any, **kwargs: Any) -> Any:
@@ -300,9 +304,17 @@ class GraphNode(Node):
 
     def _publish_readiness(self) -> None:
         text = json.dumps(self.readiness(), sort_keys=True)
+        now = time.monotonic()
+        fast = round(READY_FAST_S * 1e9)
         if text != self._last_report:
             self._last_report = text
             self._ready_pub.publish(String(data=text))
+            self._ready_changed = now
+            if self._ready_timer.timer_period_ns != fast:
+                self._ready_timer.timer_period_ns = fast
+        elif now - self._ready_changed > READY_SETTLE_S and self._ready_timer.timer_period_ns == fast:
+            # nothing has changed for a while: look less often (0.6 % of a core per node at 20 Hz)
+            self._ready_timer.timer_period_ns = round(READY_SLOW_S * 1e9)
 
     # -- accounting ----------------------------------------------------------------------
     def mark_done(self) -> None:
