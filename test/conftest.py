@@ -10,6 +10,7 @@ Fast DDS profile binds every DDS socket to 127.0.0.1 (srm_stand.network, local m
 
 from __future__ import annotations
 
+import atexit
 import fcntl
 import os
 import random
@@ -45,6 +46,7 @@ def _reserve_domain() -> int:
             handle.close()
             continue
         _DOMAIN_LOCK = handle
+        atexit.register(handle.close)  # released at exit, not left to the GC (ResourceWarning)
         return domain
     raise RuntimeError(f'no free ROS domain id in 1..100 (locks in {lock_dir})')
 
