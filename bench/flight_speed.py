@@ -151,7 +151,7 @@ def main() -> int:
         '',
         f'{machine_line()} Load average at the end: {load:.1f} (on this VM the CPU time of the same '
         'work varies by up to 1.7x over a day). Speed of the machine (`bench/_report.py` `cpu_speed_ms`, '
-        f'lower is faster; 46-175 ms seen on this VM): {speed:.0f} ms before, {speed_after:.0f} ms after.',
+        f'lower is faster; 46-230 ms seen on this VM): {speed:.0f} ms before, {speed_after:.0f} ms after.',
         '',
         f'Offline trajectory (`simulate`: the batch core\'s float loop, DP5 rtol 1e-5, steps on every '
         f'thrust sample while burning, plus the critical-period probe), thrust `{off["source"]}`, CPU time '
