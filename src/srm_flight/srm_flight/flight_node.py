@@ -48,9 +48,6 @@ FRAME = 'launcher'
 _WAITING, _FLYING, _DONE = 'waiting', 'flying', 'done'
 
 
-_T = {'adv': 0.0, 'drain': 0.0, 'n': 0, 'calls': 0}
-
-
 def decode_wrench_stamped(buf: bytes) -> tuple[int, float]:
     """(stamp ns, wrench.force.x) of a CDR-serialized geometry_msgs/WrenchStamped.
 
@@ -280,14 +277,6 @@ class FlightNode(GraphNode):
         self._on_sample(ns, F)
 
     def _drain_thrust(self) -> None:
-        _c0 = time.process_time()
-        try:
-            self._drain_thrust0()
-        finally:
-            _T['drain'] += time.process_time() - _c0
-            _T['calls'] += 1
-
-    def _drain_thrust0(self) -> None:
         sub = self._thrust_sub
         for _ in range(5000):
             with sub.handle:
@@ -295,7 +284,6 @@ class FlightNode(GraphNode):
             if taken is None:
                 return
             self.count_consumed_message(sub.topic_name)
-            _T['n'] += 1
             self._on_thrust_raw(taken[0])
 
     def destroy_node(self) -> None:
@@ -403,9 +391,7 @@ class FlightNode(GraphNode):
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter('always')
-                _c0 = time.process_time()
                 self.flight.advance(t)
-                _T['adv'] += time.process_time() - _c0
             self._log_warnings(caught)
         except FlightError as exc:
             self.get_logger().error(f'flight integration failed: {exc}; waiting for the next firing')
@@ -503,7 +489,6 @@ class FlightNode(GraphNode):
             self.path_poses.append(self._pose(self.flight.t, s.x, s.y, s.phi))
 
     def _complete(self) -> None:
-        print('T', {k: round(v, 4) for k, v in _T.items()}, 'cpu', round(time.process_time(), 3), flush=True)
         assert self.flight is not None
         self.mode = _DONE
         try:

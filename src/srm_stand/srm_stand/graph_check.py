@@ -34,6 +34,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from srm_stand.network import ENV_TLS
+
 __all__ = ['GRAPH_ID_ENV', 'Row', 'account', 'barrier_missing', 'barrier_timeout_message', 'check_remaps',
            'format_table', 'graph_id', 'hidden', 'parse_remaps_args', 'parse_report']
 
@@ -141,7 +143,7 @@ def barrier_timeout_message(timeout: float, missing: Sequence[str], *,
     """
     text = f'start-up barrier: not ready after {timeout:g} s: ' + '; '.join(missing)
     env = os.environ if env is None else env
-    if env.get('SRM_TLS', '').strip() and any(m.endswith(' not up') for m in missing):
+    if env.get(ENV_TLS, '').strip() and any(m.endswith(' not up') for m in missing):
         text += (' (over TCP + TLS a node is now and then never discovered, a known Fast DDS defect: '
                  'run the same command again; docs/network.md)')
     return text
