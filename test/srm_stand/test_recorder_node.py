@@ -170,6 +170,30 @@ def test_record_then_sigint(tmp_path, ros_node):
     assert hashes[ns + '/stand/pressure/block'] == typestore().hash_rihs01('srm_interfaces/msg/SampleBlock')
 
 
+def test_coalesced_rounds_keep_receive_times(tmp_path, ros_node):
+    """coalesce 0.05 s: the three topics' messages of 50 ms are taken in one round; each is still
+    logged at its DDS receive time, nothing lost."""
+    pubs, ns = _publishers(ros_node, 'coal')
+    _publish_firing(pubs)
+    bag = tmp_path / 'bag'
+    rec = _start(tmp_path, bag, ns, '-p', 'coalesce:=0.05')
+    try:
+        _wait_subscribed(pubs)
+        t0 = time.time_ns()
+        _publish_data(pubs, 120)  # 2 ms apart
+        t1 = time.time_ns()
+        _wait_counts(bag, _expected(ns, 120))
+    finally:
+        rc = rec.stop()
+    assert rc == 0, _log(rec)
+    messages, _ = read_mcap_files(bag)
+    _check(messages, ns, 120)
+    blocks = np.array([t for topic, t, _ in messages if topic.endswith('/stand/pressure/block')])
+    # receive times, not the time a round took them: spread like the publications (>= 2 ms apart)
+    assert t0 <= blocks[0] and blocks[-1] <= t1 + 50_000_000
+    assert np.median(np.diff(blocks)) > 1e6
+
+
 def test_all_topics_picks_up_late_topic_and_sigterm(tmp_path, ros_node):
     from std_msgs.msg import String
 
@@ -253,7 +277,8 @@ def test_bad_parameter_is_one_line_error(tmp_path):
     for param, match in [
             ('chunk_size:=10', 'recorder: parameter chunk_size: Invalid parameter value (10)'),
             ('flush_interval:=abc', "recorder: parameter flush_interval: Trying to set parameter "
-                                    "'flush_interval' to 'abc'")]:
+                                    "'flush_interval' to 'abc'"),
+            ('coalesce:=0.5', 'recorder: parameter coalesce: Invalid parameter value (0.5)')]:
         rec = start_node('srm_stand.recorder_node', '-p', 'all_topics:=true', '-p', param,
                          '-p', f'output:={tmp_path / "z"}', log_dir=tmp_path)
         assert rec.wait(timeout=20) == 1

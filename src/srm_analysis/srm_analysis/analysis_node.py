@@ -204,6 +204,7 @@ class AnalysisNode(GraphNode):
         self._spectrum_count = 0
         self.events_published = 0
         self._pending: dict[str, _Pending] = {}  # sensor -> samples waiting to complete a frame
+        self._due: list[str] = []  # sensors whose pending samples complete a frame (_flush_due)
         self._rates: dict[str, float] = {}  # sensor -> sample rate of its last block
         self._products: deque[tuple[Status, InstabilityStatus]] = deque()  # published after the verdicts
         self.create_timer(1.0, self._on_timer)
@@ -341,6 +342,7 @@ class AnalysisNode(GraphNode):
         for rounds in range(_DRAIN_ROUNDS + 1):
             for m in batch:
                 self._accept(m)
+            self._flush_due()
             if rounds == _DRAIN_ROUNDS:
                 break  # the rest on the next callback: the secondary outputs are due
             batch = self._take_queued()
@@ -391,11 +393,13 @@ class AnalysisNode(GraphNode):
         held, self._held = self._held, []
         for m in held:
             self._analyse_block(m)
+        self._flush_due()
 
     def _analyse_block(self, msg: SampleBlock) -> None:
         """Continuity check, then the block joins its sensor's pending samples; they are fed
-        to the analyzer as soon as they complete the sensor's next frame (or at once when the
-        block is not a plain continuation: first block, gap, new rate, invalid samples)."""
+        to the analyzer once they complete the sensor's next frame, with those of the other
+        sensors of the same round of blocks (:meth:`_flush_due`), or at once when the block is
+        not a plain continuation (first block, gap, new rate, invalid samples)."""
         for note in self._analyzer_notes:
             self.get_logger().warning(note)
         self._analyzer_notes = []
@@ -430,12 +434,14 @@ class AnalysisNode(GraphNode):
             self._pending[sid] = pend = _Pending(msg, x)
         else:
             pend.add(x)
-        if pend.samples >= self.analyzer.samples_to_frame(sid):
-            self._flush(sid)
+        if pend.samples >= self.analyzer.samples_to_frame(sid) and sid not in self._due:
+            self._due.append(sid)
 
     def _flush(self, sid: str | None = None) -> None:
         """Feed the pending samples of ``sid`` (None: of every sensor); publish the statuses."""
-        for key in list(self._pending) if sid is None else [sid]:
+        keys = list(self._pending) if sid is None else [sid]
+        self._due = [] if sid is None else [d for d in self._due if d != sid]
+        for key in keys:
             pend = self._pending.pop(key, None)
             if pend is None or not pend.parts:
                 continue
@@ -446,11 +452,34 @@ class AnalysisNode(GraphNode):
                     f'{topics.STAND_PRESSURE_BLOCK.name}: message rejected ({type(exc).__name__}: {exc})'
                 )
                 continue
-            for note in result.notices:
-                self.get_logger().warning(note)
-            for st in result.statuses:
-                self._publish_status(st)
-            self._publish_events(result.events)
+            self._publish_result(result)
+
+    def _flush_due(self) -> None:
+        """Feed the sensors whose pending samples complete a frame, together
+        (``Analyzer.feed_group``: one stacked pass for the frames of one DAQ burst, the same
+        statuses as one sensor after the other); publish the statuses."""
+        if not self._due:
+            return
+        due, self._due = self._due, []
+        pending = (self._pending.pop(sid, None) for sid in due)
+        blocks = [p.block() for p in pending if p is not None and p.parts]
+        try:
+            results = self.analyzer.feed_group(blocks)
+        except Exception as exc:
+            self.get_logger().error(
+                f'{topics.STAND_PRESSURE_BLOCK.name}: messages of {", ".join(due)} rejected '
+                f'({type(exc).__name__}: {exc})'
+            )
+            return
+        for result in results:
+            self._publish_result(result)
+
+    def _publish_result(self, result: Any) -> None:
+        for note in result.notices:
+            self.get_logger().warning(note)
+        for st in result.statuses:
+            self._publish_status(st)
+        self._publish_events(result.events)
 
     def _on_timer(self) -> None:
         if self._held and time.monotonic() - self._held_since > self.firing_wait:
@@ -524,6 +553,7 @@ class AnalysisNode(GraphNode):
                 if late:
                     taken += 1
                     self._accept(late[0])
+                    self._flush_due()
                     continue
             st, m = self._products.popleft()
             fp = FluidPressure()

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -377,6 +377,74 @@ _NAN = float('nan')
 PIECE_HOPS = 64
 
 
+@dataclass(slots=True)
+class _FrameArrays:
+    """Per-frame arrays of :meth:`_Sensor.frame_arrays` (one row per frame)."""
+
+    psd: np.ndarray
+    freq: np.ndarray
+    amp: np.ndarray
+    mean: np.ndarray
+    p2p: np.ndarray
+    rms: np.ndarray | None
+    seg_min: np.ndarray
+    peak: np.ndarray
+
+    def row(self, i: int) -> _FrameArrays:
+        """Frame ``i`` alone (views)."""
+        r = slice(i, i + 1)
+        return _FrameArrays(
+            self.psd[r], self.freq[r], self.amp[r], self.mean[r], self.p2p[r],
+            None if self.rms is None else self.rms[r], self.seg_min[r], self.peak[r],
+        )
+
+
+class _Collector:
+    """Frames deferred by :meth:`Analyzer.feed_group`, stacked per sample rate and window.
+
+    The stacking buffers are kept across calls (a fresh multi-MB array per burst costs page
+    faults). A frame is copied once, into its row, when its sensor defers it.
+    """
+
+    def __init__(self) -> None:
+        self._bufs: dict[tuple[float, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._fill: dict[tuple[float, int], int] = {}
+        self.sensors: list[_Sensor] = []  # in deferral order
+
+    def clear(self) -> None:
+        self._fill.clear()
+        self.sensors.clear()
+
+    def row(self, sensor: _Sensor, raw: np.ndarray, bpf: np.ndarray) -> tuple[tuple[float, int], int]:
+        """Copy one frame of ``sensor`` into the next row of its stack; (stack, row)."""
+        assert sensor.fs is not None
+        n = raw.shape[0]
+        key = (sensor.fs, n)
+        i = self._fill.get(key, 0)
+        bufs = self._bufs.get(key)
+        if bufs is None or bufs[0].shape[0] <= i:
+            # rows one sample longer than the frame when hop == n: stacked rows must never look
+            # like one span cut every hop samples (StreamingSTFT would share a mean across them)
+            width = n + (1 if sensor.cfg.hop == n else 0)
+            cap = max(8, 2 * i)
+            new = (np.empty((cap, width)), np.empty((cap, width)))
+            if bufs is not None:
+                new[0][:i] = bufs[0][:i]
+                new[1][:i] = bufs[1][:i]
+            self._bufs[key] = bufs = new
+        bufs[0][i, :n] = raw
+        bufs[1][i, :n] = bpf
+        self._fill[key] = i + 1
+        self.sensors.append(sensor)
+        return key, i
+
+    def rows(self, key: tuple[float, int], i: int, count: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """Rows ``i .. i + count - 1`` of stack ``key`` (raw, band-passed)."""
+        n = key[1]
+        raw, bpf = self._bufs[key]
+        return raw[i : i + count, :n], bpf[i : i + count, :n]
+
+
 class _Sensor:
     """State of one sensor (see :class:`Analyzer`)."""
 
@@ -420,6 +488,9 @@ class _Sensor:
         self.max_ratio = (0.0, _NAN, _NAN)  # ratio, time, frequency (armed frames)
         self.max_dc = (_NAN, _NAN, _NAN)  # relative, absolute, time (armed frames)
         self.max_pressure = _NAN
+        #: (first frame, stack, row, result) of a frame deferred by Analyzer.feed_group
+        self.deferred: tuple[int, tuple[float, int], int, FeedResult] | None = None
+        self._may_defer = False  # in the plain path of feed: nothing follows the frames
 
     # ----------------------------------------------------------------- set-up
     def _configure(self, fs: float) -> str | None:
@@ -751,7 +822,11 @@ class _Sensor:
             result.statuses.append(self._flag_status(end - 1, FLAG_SENSOR_FAULT))
             self.expected = end
             return
-        self._process(x, result)
+        self._may_defer = True
+        try:
+            self._process(x, result)
+        finally:
+            self._may_defer = False
         self.expected = end
 
     def _process(self, x: np.ndarray, result: FeedResult) -> None:
@@ -769,13 +844,39 @@ class _Sensor:
                 self._frames(first_frame, view[0], view[1], result)
 
     def _frames(self, first_frame: int, raw: np.ndarray, bpf: np.ndarray, result: FeedResult) -> None:
-        cfg, fs, det = self.cfg, self.fs, self.detector
-        assert fs is not None
-        k = raw.shape[0]
+        """Frames ``first_frame ..``: rows of ``raw`` and ``bpf``, cut from one span (FrameBuffer)."""
+        if self.deferred is not None:
+            self.run_deferred()
+        collect = self.owner._collect
+        if collect is not None and self._may_defer and raw.shape[0] == 1:
+            # One frame of a burst (Analyzer.feed_group): its arrays are computed with the other
+            # sensors' frames. Deferred only on the plain path, where nothing follows it in feed.
+            key, row = collect.row(self, raw[0], bpf[0])
+            self.deferred = (first_frame, key, row, result)
+            return
+        self.finish_frames(first_frame, self.frame_arrays(raw, bpf, spanned=True), result)
+
+    def run_deferred(self) -> None:
+        """The deferred frame of :meth:`_frames`, alone."""
+        assert self.deferred is not None and self.owner._collect is not None
+        first_frame, key, row, result = self.deferred
+        self.deferred = None
+        raw, bpf = self.owner._collect.rows(key, row)
+        self.finish_frames(first_frame, self.frame_arrays(raw, bpf, spanned=False), result)
+
+    def frame_arrays(self, raw: np.ndarray, bpf: np.ndarray, *, spanned: bool) -> _FrameArrays:
+        """What each frame (row) gives on its own: PSD, dominant mode, means, amplitudes.
+
+        ``spanned``: the rows are cut from one span every ``hop`` samples (one sensor's frames:
+        segment sums shared by the overlapping frames); otherwise any rows, e.g. one frame of
+        each of several sensors at this rate (:meth:`Analyzer.feed_group`). Both give the same
+        numbers for the same frame (the same reductions over the same segments).
+        """
+        cfg = self.cfg
         n = cfg.window_length
         # Without spectra to publish, only the dominant-mode band of the PSD is formed.
         bins = None if self.owner.keep_psd else self.mode_slice
-        psd = self.stft.psd_bins(raw, bins)  # a work-buffer view: copied below if kept
+        psd = self.stft.psd_bins(raw, bins)  # a work-buffer view: copied by finish_frames if kept
         freq, amp = dominant_mode(
             psd,
             bin_spacing=self.stft.bin_spacing,
@@ -785,11 +886,56 @@ class _Sensor:
             first_bin=0 if bins is None else bins.start,
             nbins=self.stft.nbins,
         )
-        mean = np.einsum('ij,j->i', raw[:, self.k_slice], self.kernel)  # no BLAS threads
         seg_a = bpf[:, self.a_slice]
         p2p = seg_a.max(axis=1) - seg_a.min(axis=1)
         keep = self.owner.keep_statuses
-        rms = np.sqrt(np.einsum('ij,ij->i', seg_a, seg_a) / seg_a.shape[1]) if keep else None  # statuses only
+        k = raw.shape[0]
+        if spanned or k == 1:
+            mean = np.einsum('ij,j->i', raw[:, self.k_slice], self.kernel)  # no BLAS threads
+            rms = np.einsum('ij,ij->i', seg_a, seg_a) if keep else None  # statuses only
+        else:
+            # row by row: einsum sums rows longer than its 8192-element buffer in chunks that
+            # depend on the array's layout, and a frame must give the same numbers either way
+            mean = np.empty(k)
+            rms = np.empty(k) if keep else None
+            for i in range(k):
+                mean[i : i + 1] = np.einsum('ij,j->i', raw[i : i + 1, self.k_slice], self.kernel)
+                if rms is not None:
+                    rms[i : i + 1] = np.einsum('ij,ij->i', seg_a[i : i + 1], seg_a[i : i + 1])
+        if rms is not None:
+            rms = np.sqrt(rms / seg_a.shape[1])
+        # Quasi-steady: no short average (seg_len samples: <= 20 ms, hop-aligned; 12.8 ms at the
+        # defaults) in the frame below (1 - max_drop) x mean.
+        if self.seg_aligned and spanned:
+            # segment means once over the contiguous span of the batch, shared by overlapping frames
+            span = np.lib.stride_tricks.as_strided(
+                raw, shape=((k - 1) * cfg.hop + n,), strides=(raw.strides[1],)
+            )
+            segs = span.reshape(-1, self.seg_len)
+            step = cfg.hop // self.seg_len
+            seg_min = windows(segs.mean(axis=1), n // self.seg_len, step).min(axis=1)
+            # OVERPRESSURE: largest sample of the segments covering the amplitude window
+            peak = windows(segs.max(axis=1), n // self.seg_len, step)[:, self.peak_segs].max(axis=1)
+        elif self.seg_aligned:
+            segs = raw.reshape(k, n // self.seg_len, self.seg_len)
+            seg_min = segs.mean(axis=2).min(axis=1)
+            peak = segs.max(axis=2)[:, self.peak_segs].max(axis=1)
+        else:
+            segs = raw[:, : self.n_seg * self.seg_len].reshape(k, self.n_seg, self.seg_len)
+            seg_min = segs.mean(axis=2).min(axis=1)
+            peak = raw[:, self.a_slice].max(axis=1)
+        return _FrameArrays(psd, freq, amp, mean, p2p, rms, seg_min, peak)
+
+    def finish_frames(self, first_frame: int, a: _FrameArrays, result: FeedResult) -> None:
+        """The sequential part of frames ``first_frame ..`` (ignition, reference, verdict,
+        tracker, statuses) from their :meth:`frame_arrays`."""
+        cfg, fs, det = self.cfg, self.fs, self.detector
+        assert fs is not None
+        psd, freq, amp, mean, p2p, rms, seg_min, peak = (
+            a.psd, a.freq, a.amp, a.mean, a.p2p, a.rms, a.seg_min, a.peak
+        )
+        k = mean.shape[0]
+        n = cfg.window_length
         centre = self.seg_start + (first_frame + np.arange(k)) * cfg.hop + n // 2
         t = centre / fs
         t_mean = t + self.mean_offset
@@ -820,22 +966,6 @@ class _Sensor:
         dc = mean - p_ref
         with np.errstate(divide='ignore', invalid='ignore'):
             dc_rel = dc / p_ref
-        # Quasi-steady: no short average (seg_len samples: <= 20 ms, hop-aligned; 12.8 ms at the
-        # defaults) in the frame below (1 - max_drop) x mean.
-        if self.seg_aligned:
-            # segment means once over the contiguous span of the batch, shared by overlapping frames
-            span = np.lib.stride_tricks.as_strided(
-                raw, shape=((k - 1) * cfg.hop + n,), strides=(raw.strides[1],)
-            )
-            segs = span.reshape(-1, self.seg_len)
-            step = cfg.hop // self.seg_len
-            seg_min = windows(segs.mean(axis=1), n // self.seg_len, step).min(axis=1)
-            # OVERPRESSURE: largest sample of the segments covering the amplitude window
-            peak = windows(segs.max(axis=1), n // self.seg_len, step)[:, self.peak_segs].max(axis=1)
-        else:
-            segs = raw[:, : self.n_seg * self.seg_len].reshape(k, self.n_seg, self.seg_len)
-            seg_min = segs.mean(axis=2).min(axis=1)
-            peak = raw[:, self.a_slice].max(axis=1)
         quasi = (mean >= cfg.min_mean_pressure) & (seg_min >= (1.0 - cfg.max_drop) * mean)
         mode_k, mode_f = axial_mode_numbers(freq, self.owner.modes, cfg.axial_tolerance)
         i0, s0 = self.anchor
@@ -1011,6 +1141,8 @@ class Analyzer:
         #: closed events wait for :meth:`refine_pending` instead of coming back from :meth:`feed`
         self.defer_refinement = False
         self._sensors: dict[str, _Sensor] = {}
+        self._collect: _Collector | None = None  # during feed_group only
+        self._collector = _Collector()
 
     @property
     def sensors(self) -> list[str]:
@@ -1033,6 +1165,12 @@ class Analyzer:
         """Analyse one block (``srm_stand.bag_io.Block`` or anything with its attributes). Never raises
         on bad data: problems come back as notices and flagged statuses."""
         result = FeedResult()
+        sensor = self._feed_sensor(block, result)
+        if not self.defer_refinement and (sensor.to_refine or sensor.refined):
+            result.events += sensor.take_refined()
+        return result
+
+    def _feed_sensor(self, block: Any, result: FeedResult) -> _Sensor:
         sid = str(getattr(block, 'sensor_id', '') or '')
         sensor = self._sensors.get(sid)
         if sensor is None:
@@ -1040,14 +1178,90 @@ class Analyzer:
         try:
             sensor.feed(block, result)
         except (ValueError, TypeError, ArithmeticError) as exc:  # malformed content (e.g. index 2^64-1)
-            result.notices.append(
-                f'{sid}: block at index {getattr(block, "first_index", "?")} rejected '
-                f'({type(exc).__name__}: {exc})'
-            )
-            sensor.fs = None  # reconfigure and restart on the next block
-        if not self.defer_refinement and (sensor.to_refine or sensor.refined):
-            result.events += sensor.take_refined()
-        return result
+            failure: Exception = exc
+            if sensor.deferred is not None:  # feed_group: the deferred frame came before the failure
+                try:
+                    sensor.run_deferred()
+                except (ValueError, TypeError, ArithmeticError) as first:
+                    failure = first
+                sensor.deferred = None
+            self._rejected(sensor, block, result, failure)
+        return sensor
+
+    @staticmethod
+    def _rejected(sensor: _Sensor, block: Any, result: FeedResult, exc: Exception) -> None:
+        result.notices.append(
+            f'{sensor.sensor_id}: block at index {getattr(block, "first_index", "?")} rejected '
+            f'({type(exc).__name__}: {exc})'
+        )
+        sensor.fs = None  # reconfigure and restart on the next block
+
+    def feed_group(self, blocks: Sequence[Any]) -> list[FeedResult]:
+        """Blocks of different sensors that arrived together (one DAQ burst): one result each.
+
+        The results are those of :meth:`feed` on each block in turn, bit for bit (tested):
+        a block that completes exactly one frame of its sensor, as a live burst does, defers
+        that frame; the deferred frames of the sensors at one rate then go through one stacked
+        pass (detrend, FFT, dominant mode, means, amplitudes), and each sensor's sequential
+        part (verdict, tracker, statuses) runs in block order. One Python pass instead of one
+        per sensor: about half the CPU time of an 8-channel burst at 100 kHz. A sensor present
+        twice: the blocks are fed in turn.
+        """
+        sids = [str(getattr(b, 'sensor_id', '') or '') for b in blocks]
+        if len(blocks) < 2 or len(set(sids)) < len(sids):
+            return [self.feed(b) for b in blocks]
+        collect = self._collect = self._collector
+        collect.clear()
+        results = [FeedResult() for _ in blocks]
+        fed: list[tuple[_Sensor, Any, FeedResult]] = []
+        try:
+            for block, result in zip(blocks, results, strict=True):
+                sensor = self._feed_sensor(block, result)
+                fed.append((sensor, block, result))
+        finally:
+            self._collect = None
+        self._collect = collect  # run_deferred reads the stacks
+        try:
+            self._run_collected(collect, {id(s): b for s, b, _ in fed})
+        finally:
+            self._collect = None
+            collect.clear()
+        if not self.defer_refinement:
+            for sensor, _, result in fed:
+                if sensor.to_refine or sensor.refined:
+                    result.events += sensor.take_refined()
+        return results
+
+    @staticmethod
+    def _run_collected(collect: _Collector, block_of: dict[int, Any]) -> None:
+        """The deferred frames of ``collect``: stacked per rate and settings, then each in turn."""
+        pending = [s for s in collect.sensors if s.deferred is not None]
+        while pending:
+            lead = pending[0]
+            assert lead.deferred is not None
+            key = lead.deferred[1]
+            group = [s for s in pending if s.deferred and s.deferred[1] == key and s.cfg == lead.cfg]
+            pending = [s for s in pending if s not in group]
+            arrays = None
+            rows = [s.deferred[2] for s in group]  # type: ignore[index]
+            if len(group) > 1 and rows == list(range(rows[0], rows[0] + len(rows))):
+                raw, bpf = collect.rows(key, rows[0], len(rows))
+                try:
+                    arrays = lead.frame_arrays(raw, bpf, spanned=False)
+                except (ValueError, TypeError, ArithmeticError):
+                    arrays = None  # each alone below: the rejection goes to its own block
+            for i, s in enumerate(group):
+                assert s.deferred is not None
+                first_frame, _, _, result = s.deferred
+                try:
+                    if arrays is None:
+                        s.run_deferred()
+                    else:
+                        s.deferred = None
+                        s.finish_frames(first_frame, arrays.row(i), result)
+                except (ValueError, TypeError, ArithmeticError) as exc:
+                    s.deferred = None
+                    Analyzer._rejected(s, block_of[id(s)], result, exc)
 
     def refine_pending(self) -> list[Event]:
         """Events closed by earlier blocks, refined now (with ``defer_refinement``: the live

@@ -24,6 +24,9 @@ recorder:
     # for best-effort topics (or for all with keep_all: false).
     keep_all: true
     qos_depth: 1000
+    # After a wake-up, wait this long (s, 0-0.1; 0 = at once) before taking what is queued:
+    # fewer, larger rounds, and the writes yield to the live analysis during a DAQ burst.
+    coalesce: 0.02
     # CPU niceness added at start (0-19): the recorder's disk writes yield the CPU to the live
     # analysis (its verdict latency); the keep-all subscriptions queue what it has not written yet.
     nice: 5

@@ -55,6 +55,10 @@ _GIB = 1 << 30
 _DRAIN_MAX = 256
 
 
+def _received(entry: tuple[Any, bytes, dict[str, Any]]) -> int:
+    return entry[2].get('received_timestamp') or 0
+
+
 def _enum_name(value: Any) -> str:
     name = getattr(value, 'name', str(value))
     return name.lower()
@@ -97,6 +101,7 @@ class RecorderNode(GraphNode):
         p = self._declare_parameters()
         self._subscriptions_by_topic: dict[str, Any] = {}
         self._drains: list[Any] = []
+        self._takers: list[Any] = []  # take_one of every subscription (_sweep)
         self._skipped: set[str] = set()
         output = p['output'] or datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
         try:
@@ -164,6 +169,12 @@ class RecorderNode(GraphNode):
         p['qos_depth'] = declare('qos_depth', 1000, 'keep-last history depth (best-effort topics, '
                                  'or all topics with keep_all false)',
                                  integer_range=[IntegerRange(from_value=1, to_value=100000, step=0)])
+        p['coalesce'] = declare('coalesce', 0.02,
+                                'after a wake-up, wait this long before taking what is queued, s (0 = '
+                                'at once): fewer, larger rounds, and the writes yield to the live '
+                                'analysis during a DAQ burst; the log time stays the DDS receive time',
+                                floating_point_range=[FloatingPointRange(
+                                    from_value=0.0, to_value=0.1, step=0.0)])
         p['nice'] = declare('nice', 5, 'CPU niceness added at start to the thread that writes the bag '
                             '(0-19): disk writes yield to the live analysis; the subscriptions queue '
                             '(keep-all) meanwhile',
@@ -182,6 +193,8 @@ class RecorderNode(GraphNode):
         self._all = p['all_topics']
         self._include_hidden = p['include_hidden']
         self._qos_depth = p['qos_depth']
+        self._coalesce = float(p['coalesce'])
+        self._caught_up = True  # the last sweep emptied every queue (then the next one waits)
         self._keep_all = p['keep_all']
         return p
 
@@ -274,17 +287,18 @@ class RecorderNode(GraphNode):
                 (info.get('received_timestamp') or time.time_ns())
             write(tids[0] if tids else add_topic(), stamp, data, info.get('source_timestamp') or None)
 
-        def callback(data: bytes, info: dict[str, Any]) -> None:
-            record(data, info)
-            # Drain what else is queued on this subscription without a round trip through
-            # the executor's wait set (which costs more than the write itself at 5 kHz).
+        def take_one(out: list[tuple[Any, bytes, dict[str, Any]]]) -> bool:
+            """Take one queued message into ``out``; False when none is queued."""
             sub = holder[0]
-            for _ in range(_DRAIN_MAX):
-                with sub.handle:
-                    taken = sub.handle.take_message(msg_class, True)
-                if taken is None:
-                    return
-                record(*taken)
+            with sub.handle:
+                taken = sub.handle.take_message(msg_class, True)
+            if taken is None:
+                return False
+            out.append((record, *taken))
+            return True
+
+        def callback(data: bytes, info: dict[str, Any]) -> None:
+            self._sweep([(record, data, info)], take_one)
 
         def drain() -> int:
             """Take and record everything still queued (at shutdown)."""
@@ -300,12 +314,45 @@ class RecorderNode(GraphNode):
         sub = self.create_subscription(msg_class, topic, callback, qos, raw=True)
         holder.append(sub)
         self._drains.append(drain)
+        self._takers.append(take_one)
         self._subscriptions_by_topic[sub.topic_name] = sub
         if log:
             self.get_logger().info(
                 f'subscribed {topic} [{msgtype}] {"reliable" if reliable else "best_effort"}'
                 f'{" transient_local" if latched else ""}'
                 f'{" keep_all" if qos.history == HistoryPolicy.KEEP_ALL else f" keep_last {qos.depth}"}')
+
+    def _sweep(self, batch: list[tuple[Any, bytes, dict[str, Any]]], first: Any) -> None:
+        """Record ``batch`` (the message of the callback) and what else is queued, on ``first``'s
+        subscription and then on every other, without a round trip through the executor's
+        wait set: rclpy rebuilds it for every callback, which cost more than the write itself
+        (half the recorder's CPU with the analysis graph on 8 channels at 100 kHz: about 1800
+        messages/s over 7 topics, a burst on each every hop).
+
+        Caught up (the last sweep emptied every queue), it first waits ``coalesce`` s: what a
+        DAQ burst brings is then taken in one round, after the analysis has had the CPU for
+        its verdicts. The round is written in receive-time order (each topic's queue is in
+        order; across topics the sweep is not). At most ``_DRAIN_MAX`` messages, then back to
+        the executor (timers, discovery, the stop flag); a sweep that stops there is followed
+        by one without wait.
+        """
+        if self._caught_up and self._coalesce > 0:
+            time.sleep(self._coalesce)
+        budget = _DRAIN_MAX
+        while budget > 0 and first(batch):
+            budget -= 1
+        while budget > 0:
+            took = 0
+            for take in self._takers:
+                while budget > 0 and take(batch):
+                    took += 1
+                    budget -= 1
+            if not took:
+                break
+        self._caught_up = budget > 0
+        batch.sort(key=_received)
+        for record, data, info in batch:
+            record(data, info)
 
     # -- shutdown -----------------------------------------------------------------------
     def on_shutdown(self, executor: Any) -> None:
