@@ -11,7 +11,7 @@ from analysis_synth import block
 
 from srm_analysis import pipeline
 from srm_analysis.pipeline import AnalysisConfig, Analyzer
-from srm_analysis.smoothing import ModelReference
+from srm_analysis.smoothing import BandPass, ModelReference
 
 
 def _pressure(fs: float, seconds: float, *, seed: int, tone: float = 260.0, zone=(0.8, 1.4)) -> np.ndarray:
@@ -90,12 +90,27 @@ def spy(monkeypatch):
     return seen
 
 
+@pytest.fixture
+def band_passes(monkeypatch):
+    """Rows of every stacked band-pass call (BandPass.many)."""
+    seen: list[int] = []
+    real = BandPass.many
+
+    def many(filters, rows):
+        seen.append(len(filters))
+        return real(filters, rows)
+
+    monkeypatch.setattr(BandPass, 'many', staticmethod(many))
+    return seen
+
+
 @pytest.mark.parametrize('keep_psd', [True, False])
-def test_eight_channels_at_100khz_as_the_daq_sends_them(spy, keep_psd):
+def test_eight_channels_at_100khz_as_the_daq_sends_them(spy, band_passes, keep_psd):
     fs = 100e3
     ch = {f'p{c}': (fs, _pressure(fs, 1.6, seed=c)) for c in range(8)}
     serial = _check(_bursts(ch, 0.05), keep_psd=keep_psd)
     assert max(spy) == 8  # the frames of a burst went through one pass
+    assert band_passes.count(8) >= 25  # and their band-pass (every burst after the first)
     frames = [s for r in serial[0] for s in r.statuses if s.frame_index >= 0]
     assert len(frames) > 8 * 20 and (frames[0].psd is not None) == keep_psd
     assert {e.sensor_id for e in serial[1]} | {e.sensor_id for r in serial[0] for e in r.events} == set(ch)
@@ -122,7 +137,7 @@ def test_sensors_at_different_rates_and_block_sizes_in_one_burst(spy):
     assert 2 in spy  # the two sensors at one rate stacked, apart from the others
 
 
-def test_gaps_faults_rate_changes_duplicates_and_repeated_sensors(spy):
+def test_gaps_faults_rate_changes_duplicates_and_repeated_sensors(spy, band_passes):
     fs = 20e3
     rounds = _bursts({f'p{c}': (fs, _pressure(fs, 1.6, seed=20 + c)) for c in range(4)}, 0.05)
     # p1: 30 ms gap in round 9; p2: NaN and an out-of-range sample in round 12; p3: rate change
@@ -139,6 +154,7 @@ def test_gaps_faults_rate_changes_duplicates_and_repeated_sensors(spy):
     rounds[25].insert(1, rounds[25][0])
     serial = _check(rounds)
     notices = [n for r in serial[0] for n in r.notices]
+    assert band_passes and max(band_passes) == 4
     assert any('p1: gap of 600 samples' in n for n in notices)
     assert any(n.startswith('p2: 2 invalid sample(s)') for n in notices)
     assert any('p3: sample rate changed from 20000 to 25000 Hz' in n for n in notices)

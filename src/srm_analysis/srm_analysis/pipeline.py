@@ -491,6 +491,9 @@ class _Sensor:
         #: (first frame, stack, row, result) of a frame deferred by Analyzer.feed_group
         self.deferred: tuple[int, tuple[float, int], int, FeedResult] | None = None
         self._may_defer = False  # in the plain path of feed: nothing follows the frames
+        #: (block, samples, band-passed, filter state) of Analyzer._prefilter, for feed
+        self.ready: tuple[Any, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._band_passed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # for _process
 
     # ----------------------------------------------------------------- set-up
     def _configure(self, fs: float) -> str | None:
@@ -732,10 +735,31 @@ class _Sensor:
         )
 
     # ----------------------------------------------------------------- blocks
+    def plain_samples(self, block: Any) -> np.ndarray | None:
+        """The samples of ``block`` (float64) if :meth:`feed` will take them as one piece of valid
+        samples continuing this sensor's stream (its plain path); else None."""
+        if self.fs is None or self.expected is None:
+            return None
+        try:
+            if float(block.sample_rate) != self.fs or int(block.first_index) != self.expected:
+                return None
+            x = np.asarray(block.samples, dtype=np.float64).ravel()
+        except (TypeError, ValueError, OverflowError):
+            return None
+        cfg = self.cfg
+        if not (0 < x.size <= PIECE_HOPS * cfg.hop and x.min() >= cfg.valid_min and x.max() <= cfg.valid_max):
+            return None
+        return x
+
     def feed(self, block: Any, result: FeedResult) -> None:
         cfg = self.cfg
         fs = float(block.sample_rate)
-        x = np.asarray(block.samples, dtype=np.float64).ravel()
+        ready, self.ready = self.ready, None
+        if ready is not None and ready[0] is block:
+            x = ready[1]  # its band-pass too, computed with the other sensors' (Analyzer._prefilter)
+        else:
+            ready = None
+            x = np.asarray(block.samples, dtype=np.float64).ravel()
         first = int(block.first_index)
         self.counts['blocks'] += 1
         if not (np.isfinite(fs) and fs > 0):
@@ -823,10 +847,13 @@ class _Sensor:
             self.expected = end
             return
         self._may_defer = True
+        if ready is not None:
+            self._band_passed = (x, ready[2], ready[3])
         try:
             self._process(x, result)
         finally:
             self._may_defer = False
+            self._band_passed = None
         self.expected = end
 
     def _process(self, x: np.ndarray, result: FeedResult) -> None:
@@ -836,9 +863,14 @@ class _Sensor:
         # pieces of at most 16 hops: the history never runs far ahead of the frames (an event
         # is refined from what the live node would hold when it closes)
         step = PIECE_HOPS * self.cfg.hop
+        pre = self._band_passed
         for a in range(0, x.size, step):
             piece = x[a : a + step]
-            bp = self.bandpass(piece)
+            if pre is not None and pre[0] is x and x.size <= step:
+                bp = pre[1]
+                self.bandpass.restore(pre[2])
+            else:
+                bp = self.bandpass(piece)
             self.history.push(piece)
             for first_frame, view in self.buffer.push((piece, bp)):
                 self._frames(first_frame, view[0], view[1], result)
@@ -1210,6 +1242,7 @@ class Analyzer:
         sids = [str(getattr(b, 'sensor_id', '') or '') for b in blocks]
         if len(blocks) < 2 or len(set(sids)) < len(sids):
             return [self.feed(b) for b in blocks]
+        self._prefilter(blocks)
         collect = self._collect = self._collector
         collect.clear()
         results = [FeedResult() for _ in blocks]
@@ -1231,6 +1264,26 @@ class Analyzer:
                 if sensor.to_refine or sensor.refined:
                     result.events += sensor.take_refined()
         return results
+
+    def _prefilter(self, blocks: Sequence[Any]) -> None:
+        """Band-pass the blocks that continue their sensor's stream in one piece, one
+        ``sosfilt`` call per design and length (``BandPass.many``: row by row the numbers of a
+        call per sensor); each sensor's feed then takes its row (``_Sensor.ready``)."""
+        rows: dict[tuple[float, int], list[tuple[_Sensor, Any, np.ndarray]]] = {}
+        for b in blocks:
+            s = self._sensors.get(str(getattr(b, 'sensor_id', '') or ''))
+            x = None if s is None else s.plain_samples(b)
+            if s is not None and x is not None:
+                assert s.fs is not None
+                rows.setdefault((s.fs, x.size), []).append((s, b, x))
+        for members in rows.values():
+            lead = members[0][0]
+            same = [m for m in members if m[0].cfg == lead.cfg]
+            if len(same) < 2:
+                continue
+            y, states = BandPass.many([s.bandpass for s, _, _ in same], np.stack([x for _, _, x in same]))
+            for (s, b, x), yi, zi in zip(same, y, states, strict=True):
+                s.ready = (b, x, yi, zi)
 
     @staticmethod
     def _run_collected(collect: _Collector, block_of: dict[int, Any]) -> None:

@@ -27,6 +27,7 @@ reference bag) aligned on ignition (first time the mean reaches ``ignition_press
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -111,11 +112,29 @@ class BandPass:
         """Filter the next contiguous samples."""
         if x.size == 0:
             return x.copy()
-        if self._zi is None:
-            # Steady state for a constant input x[0]: no start-up step response.
-            self._zi = self._zi0 * x[0]
-        y, self._zi = scipy.signal.sosfilt(self.sos, x, zi=self._zi)
+        y, self._zi = scipy.signal.sosfilt(self.sos, x, zi=self._state(x))
         return y
+
+    def _state(self, x: np.ndarray) -> np.ndarray:
+        # Steady state for a constant input x[0]: no start-up step response.
+        return self._zi0 * x[0] if self._zi is None else self._zi
+
+    @staticmethod
+    def many(filters: Sequence[BandPass], rows: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Row ``i`` of ``rows`` (shape ``(k, n)``, ``n >= 1``) through ``filters[i]``, all of one
+        design (the same ``sos``), in one ``sosfilt`` call: row by row the numbers of calling
+        each filter in turn (tested), for one call's overhead instead of ``k``.
+
+        Returns the outputs and each filter's next state, not applied: :meth:`restore` it once
+        the samples are really taken.
+        """
+        zi = np.stack([f._state(r) for f, r in zip(filters, rows, strict=True)], axis=1)
+        y, zf = scipy.signal.sosfilt(filters[0].sos, rows, axis=-1, zi=zi)
+        return y, [zf[:, i, :] for i in range(len(filters))]
+
+    def restore(self, state: np.ndarray) -> None:
+        """Continue from ``state`` (from :meth:`many`)."""
+        self._zi = state
 
 
 def equilibrium_pressure(*, motor: str | Path, propellant: str | Path | None,

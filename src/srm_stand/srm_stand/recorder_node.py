@@ -53,6 +53,8 @@ __all__ = ['RecorderNode', 'main']
 _GIB = 1 << 30
 #: messages taken directly per callback before yielding to the executor (fairness)
 _DRAIN_MAX = 256
+#: bytes of messages one round holds before writing them (large blocks at MHz rates)
+_SWEEP_BYTES = 4 << 20
 
 
 def _received(entry: tuple[Any, bytes, dict[str, Any]]) -> int:
@@ -332,24 +334,26 @@ class RecorderNode(GraphNode):
         Caught up (the last sweep emptied every queue), it first waits ``coalesce`` s: what a
         DAQ burst brings is then taken in one round, after the analysis has had the CPU for
         its verdicts. The round is written in receive-time order (each topic's queue is in
-        order; across topics the sweep is not). At most ``_DRAIN_MAX`` messages, then back to
-        the executor (timers, discovery, the stop flag); a sweep that stops there is followed
-        by one without wait.
+        order; across topics the sweep is not). At most ``_DRAIN_MAX`` messages or about
+        ``_SWEEP_BYTES``, then back to the executor (timers, discovery, the stop flag); a sweep
+        that stops there is followed by one without wait.
         """
         if self._caught_up and self._coalesce > 0:
             time.sleep(self._coalesce)
-        budget = _DRAIN_MAX
-        while budget > 0 and first(batch):
+        budget, room = _DRAIN_MAX, _SWEEP_BYTES - len(batch[0][1])
+        while budget > 0 and room > 0 and first(batch):
             budget -= 1
-        while budget > 0:
+            room -= len(batch[-1][1])
+        while budget > 0 and room > 0:
             took = 0
             for take in self._takers:
-                while budget > 0 and take(batch):
+                while budget > 0 and room > 0 and take(batch):
                     took += 1
                     budget -= 1
+                    room -= len(batch[-1][1])
             if not took:
                 break
-        self._caught_up = budget > 0
+        self._caught_up = budget > 0 and room > 0
         batch.sort(key=_received)
         for record, data, info in batch:
             record(data, info)
