@@ -12,6 +12,11 @@ blocks), on a new record and at shutdown.
 
 All the analysis is :class:`srm_analysis.pipeline.Analyzer`, the same class ``srm analyze``
 runs offline.
+
+Latency: each executor callback takes every block already queued behind the one it got; the
+sensors whose frames these blocks complete are fed together (``Analyzer.feed_group``: one
+stacked pass over the burst, the same statuses bit for bit as one sensor after the other),
+and their statuses go out before the mean pressure, spectrum and response of those hops.
 """
 
 from __future__ import annotations
