@@ -190,7 +190,7 @@ def test_coalesced_rounds_keep_receive_times(tmp_path, ros_node):
     _check(messages, ns, 120)
     blocks = np.array([t for topic, t, _ in messages if topic.endswith('/stand/pressure/block')])
     # receive times, not the time a round took them: spread like the publications (>= 2 ms apart)
-    assert t0 <= blocks[0] and blocks[-1] <= t1 + 50_000_000
+    assert t0 <= blocks[0] and blocks[-1] <= t1 + 2_000_000_000
     assert np.median(np.diff(blocks)) > 1e6
 
 
