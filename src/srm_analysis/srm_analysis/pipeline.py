@@ -493,7 +493,6 @@ class _Sensor:
         self._may_defer = False  # in the plain path of feed: nothing follows the frames
         #: (block, samples, band-passed, filter state) of Analyzer._prefilter, for feed
         self.ready: tuple[Any, np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._band_passed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # for _process
 
     # ----------------------------------------------------------------- set-up
     def _configure(self, fs: float) -> str | None:
@@ -847,28 +846,27 @@ class _Sensor:
             self.expected = end
             return
         self._may_defer = True
-        if ready is not None:
-            self._band_passed = (x, ready[2], ready[3])
         try:
-            self._process(x, result)
+            self._process(x, result, band_passed=None if ready is None else (ready[2], ready[3]))
         finally:
             self._may_defer = False
-            self._band_passed = None
         self.expected = end
 
-    def _process(self, x: np.ndarray, result: FeedResult) -> None:
-        """Contiguous valid samples continuing the current stream."""
+    def _process(
+        self, x: np.ndarray, result: FeedResult, *, band_passed: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> None:
+        """Contiguous valid samples continuing the current stream; ``band_passed``: their
+        band-pass and the filter's next state, computed already (one piece only)."""
         if x.size == 0:
             return
         # pieces of at most 16 hops: the history never runs far ahead of the frames (an event
         # is refined from what the live node would hold when it closes)
         step = PIECE_HOPS * self.cfg.hop
-        pre = self._band_passed
         for a in range(0, x.size, step):
             piece = x[a : a + step]
-            if pre is not None and pre[0] is x and x.size <= step:
-                bp = pre[1]
-                self.bandpass.restore(pre[2])
+            if band_passed is not None and x.size <= step:
+                bp = band_passed[0]
+                self.bandpass.restore(band_passed[1])
             else:
                 bp = self.bandpass(piece)
             self.history.push(piece)
@@ -1248,13 +1246,9 @@ class Analyzer:
         results = [FeedResult() for _ in blocks]
         fed: list[tuple[_Sensor, Any, FeedResult]] = []
         try:
+            # frames defer only inside feed (_may_defer); run_deferred reads the stacks after
             for block, result in zip(blocks, results, strict=True):
-                sensor = self._feed_sensor(block, result)
-                fed.append((sensor, block, result))
-        finally:
-            self._collect = None
-        self._collect = collect  # run_deferred reads the stacks
-        try:
+                fed.append((self._feed_sensor(block, result), block, result))
             self._run_collected(collect, {id(s): b for s, b, _ in fed})
         finally:
             self._collect = None

@@ -300,18 +300,16 @@ class RecorderNode(GraphNode):
             return True
 
         def callback(data: bytes, info: dict[str, Any]) -> None:
-            self._sweep([(record, data, info)], take_one)
+            self._sweep([(record, data, info)])
 
         def drain() -> int:
-            """Take and record everything still queued (at shutdown)."""
-            n = 0
-            while True:
-                with sub.handle:
-                    taken = sub.handle.take_message(msg_class, True)
-                if taken is None:
-                    return n
-                record(*taken)
+            """Take and record everything still queued (at shutdown), one message at a time."""
+            n, one = 0, []
+            while take_one(one):
+                rec, data, info = one.pop()
+                rec(data, info)
                 n += 1
+            return n
 
         sub = self.create_subscription(msg_class, topic, callback, qos, raw=True)
         holder.append(sub)
@@ -324,12 +322,12 @@ class RecorderNode(GraphNode):
                 f'{" transient_local" if latched else ""}'
                 f'{" keep_all" if qos.history == HistoryPolicy.KEEP_ALL else f" keep_last {qos.depth}"}')
 
-    def _sweep(self, batch: list[tuple[Any, bytes, dict[str, Any]]], first: Any) -> None:
-        """Record ``batch`` (the message of the callback) and what else is queued, on ``first``'s
-        subscription and then on every other, without a round trip through the executor's
-        wait set: rclpy rebuilds it for every callback, which cost more than the write itself
-        (half the recorder's CPU with the analysis graph on 8 channels at 100 kHz: about 1800
-        messages/s over 7 topics, a burst on each every hop).
+    def _sweep(self, batch: list[tuple[Any, bytes, dict[str, Any]]]) -> None:
+        """Record ``batch`` (the message of the callback) and what else is queued on every
+        subscription, without a round trip through the executor's wait set: rclpy rebuilds it
+        for every callback, which cost more than the write itself (half the recorder's CPU with
+        the analysis graph on 8 channels at 100 kHz: about 1800 messages/s over 7 topics, a
+        burst on each every hop).
 
         Caught up (the last sweep emptied every queue), it first waits ``coalesce`` s: what a
         DAQ burst brings is then taken in one round, after the analysis has had the CPU for
@@ -341,9 +339,6 @@ class RecorderNode(GraphNode):
         if self._caught_up and self._coalesce > 0:
             time.sleep(self._coalesce)
         budget, room = _DRAIN_MAX, _SWEEP_BYTES - len(batch[0][1])
-        while budget > 0 and room > 0 and first(batch):
-            budget -= 1
-            room -= len(batch[-1][1])
         while budget > 0 and room > 0:
             took = 0
             for take in self._takers:
